@@ -1,0 +1,27 @@
+# One image for the API and the workers of the scaled set-up (docs/deploy.md).
+FROM node:20-bookworm-slim AS frontend
+WORKDIR /src/frontend
+COPY frontend/package.json frontend/package-lock.json ./
+RUN npm ci --no-audit --no-fund
+COPY frontend/ ./
+RUN npm run build
+
+FROM python:3.11-slim-bookworm
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
+    VISPRO_ENVIRONMENT=production VISPRO_DATA_DIR=/data
+RUN apt-get update && apt-get install -y --no-install-recommends gcc g++ curl \
+    && rm -rf /var/lib/apt/lists/*
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY backend/ backend/
+COPY worker/ worker/
+COPY migrations/ migrations/
+COPY alembic.ini ./
+RUN pip install --no-cache-dir . && useradd --uid 1000 --create-home vispro \
+    && mkdir -p /data && chown vispro /data
+COPY --from=frontend /src/frontend/dist frontend/dist
+USER vispro
+EXPOSE 8000
+HEALTHCHECK --interval=10s --timeout=3s --retries=5 \
+    CMD curl -fsS http://127.0.0.1:8000/api/health || exit 1
+CMD ["uvicorn", "backend.app:create_app", "--factory", "--host", "0.0.0.0", "--port", "8000", "--workers", "2"]

@@ -1,0 +1,103 @@
+"""The FastAPI application: API under /api, the built frontend everywhere else.
+
+``create_app(settings)`` builds one engine and session factory per app (on ``app.state``),
+so several apps (tests, instances on other data directories) live side by side.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+import backend.models  # noqa: F401 (all tables known to the metadata)
+from backend.auth.router import router as auth_router
+from backend.captures.router import router as captures_router
+from backend.db import make_engine, make_sessionmaker
+from backend.errors import install_error_handlers
+from backend.jobs.router import router as jobs_router
+from backend.reports_api import router as reports_router
+from backend.sessions.router import router as sessions_router
+from backend.settings import Settings, get_settings
+from backend.studies.router import router as studies_router
+
+FRONTEND_DIST = Path(__file__).resolve().parent.parent / "frontend" / "dist"
+
+SECURITY_HEADERS = {
+    # Everything from our origin; inline styles only (the report page, Vite's CSS
+    # injection); WebGL needs no more. No framing: clickjacking a ballot is not possible.
+    "Content-Security-Policy": (
+        "default-src 'self'; img-src 'self' data: blob:; media-src 'self' blob:; "
+        "style-src 'self' 'unsafe-inline'; script-src 'self'; connect-src 'self'; "
+        "worker-src 'self' blob:; object-src 'none'; base-uri 'self'; form-action 'self'; "
+        "frame-ancestors 'none'"
+    ),
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Referrer-Policy": "no-referrer",  # participant tokens live in URLs: never leak them
+    "Cross-Origin-Opener-Policy": "same-origin",
+}
+
+SPA_PREFIXES = ("study/", "s/", "studio")
+
+
+def create_app(settings: Settings | None = None, *, frontend_dist: Path | None = None) -> FastAPI:
+    settings = settings or get_settings()
+    settings.ensure_dirs()
+    app = FastAPI(title="vispro", version="0.1.0", openapi_url="/api/openapi.json",
+                  docs_url=None, redoc_url=None,
+                  description="Visual prosody studies: captures, stimuli, pairwise studies, "
+                  "the participant protocol and reports.")
+    app.state.settings = settings
+    app.state.engine = make_engine(settings.resolved_database_url)
+    app.state.sessionmaker = make_sessionmaker(app.state.engine)
+    install_error_handlers(app)
+
+    @app.middleware("http")
+    async def _security_headers(request: Request, call_next):
+        response = await call_next(request)
+        for name, value in SECURITY_HEADERS.items():
+            response.headers.setdefault(name, value)
+        if request.url.path.startswith("/api/"):
+            response.headers.setdefault("Cache-Control", "no-store")
+        return response
+
+    for router in (auth_router, captures_router, jobs_router, studies_router, sessions_router,
+                   reports_router):
+        app.include_router(router)
+
+    @app.get("/api/health", tags=["meta"])
+    def health() -> dict:
+        return {"status": "ok"}
+
+    @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+                   include_in_schema=False)
+    def api_not_found(rest: str) -> JSONResponse:
+        return JSONResponse(status_code=404, content={"detail": f"no API route /api/{rest}",
+                                                      "code": "not_found"})
+
+    _mount_frontend(app, frontend_dist or FRONTEND_DIST)
+    return app
+
+
+def _mount_frontend(app: FastAPI, dist: Path) -> None:
+    """Serve frontend/dist: static /assets, index.html for the single-page routes."""
+    index = dist / "index.html"
+    if (dist / "assets").is_dir():
+        app.mount("/assets", StaticFiles(directory=dist / "assets"), name="assets")
+
+    @app.get("/{path:path}", include_in_schema=False)
+    def spa(path: str):
+        if index.is_file():
+            candidate = (dist / path).resolve()
+            if path and candidate.is_file() and dist.resolve() in candidate.parents:
+                return FileResponse(candidate)  # favicon, head models, ...
+            if path == "" or path.startswith(SPA_PREFIXES):
+                return FileResponse(index, headers={"Cache-Control": "no-cache"})
+        elif path == "":
+            return JSONResponse({"detail": "vispro API; the frontend is not built "
+                                 "(cd frontend && npm run build)", "api": "/api/openapi.json"})
+        return JSONResponse(status_code=404, content={"detail": f"no page /{path}",
+                                                      "code": "not_found"})

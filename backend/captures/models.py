@@ -1,0 +1,171 @@
+"""Captures, their processed artifacts, segments, uploaded FAP conditions and stimuli.
+
+Every file is a :class:`~backend.media.MediaObject`; these rows only point at them. The
+unique constraints are what make a re-run of a job replace its results instead of adding a
+second copy: artifacts are keyed by (capture, kind), stimuli by (segment, condition, variant).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from backend.db import Base, utcnow
+from backend.media import MediaObject
+
+__all__ = ["Capture", "CaptureArtifact", "MediaObject", "Segment", "SegmentFap", "Stimulus"]
+
+# Capture.status values
+UPLOADED, PROCESSING, PROCESSED, FAILED = "uploaded", "processing", "processed", "failed"
+
+# CaptureArtifact.kind values: what process_capture stores
+ARTIFACT_KINDS = ("tracks_csv", "faps_fap", "faps_csv", "features_npz", "audio_wav")
+
+
+class Capture(Base):
+    __tablename__ = "captures"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    status: Mapped[str] = mapped_column(String(20), default=UPLOADED, index=True)
+    source: Mapped[str] = mapped_column(String(20), default="upload")  # upload | demo
+    video_media_id: Mapped[int] = mapped_column(ForeignKey("media_objects.id"))
+    audio_media_id: Mapped[int | None] = mapped_column(
+        ForeignKey("media_objects.id"), nullable=True
+    )
+    video_filename: Mapped[str] = mapped_column(String(255), default="")
+    audio_filename: Mapped[str | None] = mapped_column(String(255), nullable=True)
+    width: Mapped[int] = mapped_column(Integer)
+    height: Mapped[int] = mapped_column(Integer)
+    n_frames: Mapped[int] = mapped_column(Integer)
+    fps: Mapped[float] = mapped_column(Float)
+    duration_s: Mapped[float] = mapped_column(Float)
+    codec: Mapped[str] = mapped_column(String(40))
+    quality: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="SET NULL"), nullable=True
+    )
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(
+        DateTime(timezone=True), default=utcnow, onupdate=utcnow
+    )
+
+    artifacts: Mapped[list[CaptureArtifact]] = relationship(
+        back_populates="capture", cascade="all, delete-orphan", passive_deletes=True
+    )
+    segments: Mapped[list[Segment]] = relationship(
+        back_populates="capture",
+        cascade="all, delete-orphan",
+        passive_deletes=True,
+        order_by="Segment.start_s",
+    )
+
+
+class CaptureArtifact(Base):
+    """One output of ``process_capture``; (capture, kind) is unique so a re-run replaces it."""
+
+    __tablename__ = "capture_artifacts"
+    __table_args__ = (UniqueConstraint("capture_id", "kind", name="uq_capture_artifacts_kind"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    capture_id: Mapped[int] = mapped_column(ForeignKey("captures.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(30))
+    media_id: Mapped[int] = mapped_column(ForeignKey("media_objects.id"))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    capture: Mapped[Capture] = relationship(back_populates="artifacts")
+    media: Mapped[MediaObject] = relationship()
+
+
+class Segment(Base):
+    """An excerpt of a processed capture, ``[start_s, end_s)`` on its frame grid."""
+
+    __tablename__ = "segments"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    capture_id: Mapped[int] = mapped_column(
+        ForeignKey("captures.id", ondelete="CASCADE"), index=True
+    )
+    label: Mapped[str] = mapped_column(String(200))
+    start_s: Mapped[float] = mapped_column(Float)
+    end_s: Mapped[float] = mapped_column(Float)
+    start_frame: Mapped[int] = mapped_column(Integer)
+    n_frames: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    capture: Mapped[Capture] = relationship(back_populates="segments")
+    stimuli: Mapped[list[Stimulus]] = relationship(
+        back_populates="segment",
+        cascade="all, delete-orphan",
+        passive_deletes=True,
+        order_by="(Stimulus.variant, Stimulus.condition)",
+    )
+    fap_uploads: Mapped[list[SegmentFap]] = relationship(
+        back_populates="segment",
+        cascade="all, delete-orphan",
+        passive_deletes=True,
+        order_by="SegmentFap.name",
+    )
+
+
+class SegmentFap(Base):
+    """An uploaded FAP stream for a segment: an extra condition named ``name``."""
+
+    __tablename__ = "segment_faps"
+    __table_args__ = (UniqueConstraint("segment_id", "name", name="uq_segment_faps_name"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    segment_id: Mapped[int] = mapped_column(ForeignKey("segments.id", ondelete="CASCADE"))
+    name: Mapped[str] = mapped_column(String(40))
+    media_id: Mapped[int] = mapped_column(ForeignKey("media_objects.id"))
+    filename: Mapped[str] = mapped_column(String(255))
+    n_frames: Mapped[int] = mapped_column(Integer)
+    fps: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    segment: Mapped[Segment] = relationship(back_populates="fap_uploads")
+
+
+class Stimulus(Base):
+    """One FAP stream and its audio clip for a segment x condition x variant."""
+
+    __tablename__ = "stimuli"
+    __table_args__ = (
+        UniqueConstraint("segment_id", "condition", "variant", name="uq_stimuli_key"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    segment_id: Mapped[int] = mapped_column(
+        ForeignKey("segments.id", ondelete="CASCADE"), index=True
+    )
+    condition: Mapped[str] = mapped_column(String(40))
+    variant: Mapped[str] = mapped_column(String(60))
+    params: Mapped[dict] = mapped_column(JSON, default=dict)
+    fap_media_id: Mapped[int] = mapped_column(ForeignKey("media_objects.id"))
+    csv_media_id: Mapped[int] = mapped_column(ForeignKey("media_objects.id"))
+    audio_media_id: Mapped[int] = mapped_column(ForeignKey("media_objects.id"))
+    n_frames: Mapped[int] = mapped_column(Integer)
+    fps: Mapped[float] = mapped_column(Float)
+    metrics: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    job_id: Mapped[int | None] = mapped_column(Integer, nullable=True)  # the job that made it
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(
+        DateTime(timezone=True), default=utcnow, onupdate=utcnow
+    )
+
+    segment: Mapped[Segment] = relationship(back_populates="stimuli")
+    fap_media: Mapped[MediaObject] = relationship(foreign_keys=[fap_media_id])
+    csv_media: Mapped[MediaObject] = relationship(foreign_keys=[csv_media_id])
+    audio_media: Mapped[MediaObject] = relationship(foreign_keys=[audio_media_id])

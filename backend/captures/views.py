@@ -1,0 +1,53 @@
+"""ORM rows -> response bodies (the parts that need more than ``from_attributes``)."""
+
+from __future__ import annotations
+
+from sqlalchemy.orm import Session
+
+from backend.captures.models import Capture, Segment, Stimulus
+from backend.captures.schemas import (
+    CaptureDetail,
+    FapUploadOut,
+    FileOut,
+    SegmentDetail,
+    SegmentOut,
+    StimulusOut,
+)
+from backend.jobs import service as jobs
+from backend.jobs.schemas import JobOut
+from backend.media import MediaObject
+
+
+def capture_detail(session: Session, capture: Capture) -> CaptureDetail:
+    files = []
+    sources = [("video", capture.video_media_id), ("audio", capture.audio_media_id)]
+    sources += [(a.kind, a.media_id) for a in sorted(capture.artifacts, key=lambda a: a.kind)]
+    for kind, media_id in sources:
+        media = session.get(MediaObject, media_id) if media_id is not None else None
+        if media is not None:
+            files.append(FileOut(kind=kind, sha256=media.sha256, size_bytes=media.size_bytes,
+                                 url=f"/api/captures/{capture.id}/files/{kind}"))
+    base = CaptureDetail.model_validate(capture, from_attributes=True).model_dump(
+        exclude={"files", "segments", "jobs"})
+    return CaptureDetail(
+        **base, files=files,
+        segments=[SegmentOut.model_validate(s) for s in capture.segments],
+        jobs=[JobOut.model_validate(j) for j in jobs.jobs_for(
+            session=session, target_type="capture", target_id=capture.id)])
+
+
+def stimulus_out(stimulus: Stimulus) -> StimulusOut:
+    base = f"/api/stimuli/{stimulus.id}"
+    out = StimulusOut.model_validate(stimulus)
+    out.urls = {"faps_json": f"{base}/faps.json", "fap": f"{base}/faps.fap",
+                "csv": f"{base}/faps.csv", "audio": f"{base}/audio.wav"}
+    return out
+
+
+def segment_detail(session: Session, segment: Segment) -> SegmentDetail:
+    base = SegmentOut.model_validate(segment).model_dump()
+    return SegmentDetail(
+        **base, stimuli=[stimulus_out(s) for s in segment.stimuli],
+        fap_uploads=[FapUploadOut.model_validate(u) for u in segment.fap_uploads],
+        jobs=[JobOut.model_validate(j) for j in jobs.jobs_for(
+            session=session, target_type="segment", target_id=segment.id)])

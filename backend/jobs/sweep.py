@@ -1,0 +1,150 @@
+"""The sweep: what makes delivery at-least-once although Huey's is at most once.
+
+Every worker runs it every few seconds (any number of workers may sweep at once: each change
+is a compare-and-set, so a job is handed on by exactly one of them):
+
+1. ``running`` jobs whose heartbeat is older than ``job_stale_after_s`` (their worker was
+   killed, or is frozen): back to ``queued`` and delivered again, or ``failed`` when their
+   attempts are used up. A frozen worker that wakes up finds its claim gone and writes
+   nothing (:meth:`backend.jobs.runner.JobContext.commit`).
+2. ``queued`` jobs that are due (``run_after`` passed: retries wait out their backoff here)
+   and were never delivered, or delivered more than ``job_stale_after_s`` ago and still not
+   claimed (the queue lost the task): delivered again. A duplicate delivery is harmless: the
+   claim lets one through.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from datetime import timedelta
+
+from sqlalchemy import and_, or_, select, update
+
+from backend.db import utcnow
+from backend.jobs.models import FAILED, QUEUED, RUNNING, Job
+from backend.jobs.registry import get_kind
+
+log = logging.getLogger(__name__)
+
+MIN_SWEEP_INTERVAL_S = 0.2
+MAX_SWEEP_INTERVAL_S = 5.0  # "every few seconds"
+SWEEP_BATCH = 200  # jobs handled per pass; the next pass takes the rest
+
+
+def sweep_interval_s(stale_after_s: float) -> float:
+    """A third of the staleness limit (so a dead worker's job waits at most ~4/3 of it)."""
+    return min(MAX_SWEEP_INTERVAL_S, max(MIN_SWEEP_INTERVAL_S, stale_after_s / 3.0))
+
+
+def sweep_once(wctx) -> dict[str, list[int]]:
+    """One pass; returns the ids it re-queued, failed and (re)delivered."""
+    settings = wctx.settings
+    now = utcnow()
+    cutoff = now - timedelta(seconds=settings.job_stale_after_s)
+    requeued: list[int] = []
+    failed: list[int] = []
+    delivered: list[int] = []
+    with wctx.sessionmaker() as session:
+        stale = session.execute(
+            select(
+                Job.id,
+                Job.heartbeat_at,
+                Job.attempts,
+                Job.max_attempts,
+                Job.kind,
+                Job.target_id,
+                Job.worker,
+            )
+            .where(Job.status == RUNNING, Job.heartbeat_at < cutoff)
+            .limit(SWEEP_BATCH)
+        ).all()
+        for row in stale:
+            # Compare-and-set on the heartbeat we read: a worker that beat in between keeps it.
+            same = and_(
+                Job.id == row.id, Job.status == RUNNING, Job.heartbeat_at == row.heartbeat_at
+            )
+            if row.attempts >= row.max_attempts:
+                message = (
+                    f"the worker running attempt {row.attempts} of {row.max_attempts} "
+                    f"({row.worker}) stopped responding; no attempts left"
+                )
+                n = session.execute(
+                    update(Job)
+                    .where(same)
+                    .values(status=FAILED, claim_token=None, finished_at=now, error=message)
+                ).rowcount
+                if n == 1:
+                    spec = get_kind(row.kind)
+                    if spec is not None and spec.on_failure is not None:
+                        spec.on_failure(session, row.target_id, message)
+                    failed.append(row.id)
+            else:
+                n = session.execute(
+                    update(Job)
+                    .where(same)
+                    .values(
+                        status=QUEUED,
+                        claim_token=None,
+                        run_after=now,
+                        enqueued_at=now,
+                        error=f"attempt {row.attempts} lost: its worker ({row.worker}) stopped "
+                        f"heartbeating; re-queued",
+                    )
+                ).rowcount
+                if n == 1:
+                    requeued.append(row.id)
+            session.commit()
+
+        redeliver_before = now - timedelta(seconds=settings.job_stale_after_s)
+        waiting = session.execute(
+            select(Job.id, Job.enqueued_at)
+            .where(
+                Job.status == QUEUED,
+                Job.run_after <= now,
+                or_(Job.enqueued_at.is_(None), Job.enqueued_at < redeliver_before),
+            )
+            .limit(SWEEP_BATCH)
+        ).all()
+        for row in waiting:
+            same = and_(
+                Job.id == row.id,
+                Job.status == QUEUED,
+                Job.enqueued_at.is_(None)
+                if row.enqueued_at is None
+                else Job.enqueued_at == row.enqueued_at,
+            )
+            n = session.execute(update(Job).where(same).values(enqueued_at=now)).rowcount
+            session.commit()
+            if n == 1:
+                delivered.append(row.id)
+    if wctx.queue is not None:
+        for job_id in requeued + delivered:
+            wctx.queue.deliver(job_id)
+    if requeued or failed or delivered:
+        log.info("sweep: re-queued %s, failed %s, delivered %s", requeued, failed, delivered)
+    return {"requeued": requeued, "failed": failed, "delivered": delivered}
+
+
+class Sweeper(threading.Thread):
+    """Runs :func:`sweep_once` every :func:`sweep_interval_s` until stopped."""
+
+    def __init__(self, wctx) -> None:
+        super().__init__(name="vispro-sweep", daemon=True)
+        self.wctx = wctx
+        self.interval_s = sweep_interval_s(wctx.settings.job_stale_after_s)
+        self._stop_event = threading.Event()
+
+    def stop(self) -> None:
+        self._stop_event.set()
+        if self.is_alive():
+            self.join(timeout=10)
+
+    def run(self) -> None:
+        while True:
+            try:
+                sweep_once(self.wctx)
+            except Exception:  # noqa: BLE001 (a database hiccup must not end the sweep)
+                log.exception("sweep failed; trying again in %.1f s", self.interval_s)
+            if self._stop_event.wait(self.interval_s):
+                return

@@ -1,0 +1,301 @@
+"""The platform's job kinds: ``process_capture`` and ``stimuli``.
+
+Both follow the same shape (see :mod:`backend.jobs.registry`): read the inputs in a short
+session, compute with the pipeline (no session open), copy the outputs into the media
+store, then write every row in ONE ``jc.commit`` keyed by the target: capture artifacts by
+(capture, kind), stimuli by (segment, condition, variant), so a re-run replaces its rows in
+place (ids kept, studies that point at a stimulus stay valid) and never adds a second copy.
+Files replaced by a re-run are removed once nothing points at them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.captures.models import (
+    FAILED,
+    PROCESSED,
+    PROCESSING,
+    Capture,
+    CaptureArtifact,
+    Segment,
+    Stimulus,
+)
+from backend.jobs.registry import job_kind
+from backend.media import MediaStore, delete_unreferenced, register
+from worker.errors import VisproError
+
+PROCESS_CAPTURE = "process_capture"
+STIMULI = "stimuli"
+AUDIO_SR = 16000  # the pipeline's speech rate (worker.capture.DEFAULT_SR)
+
+ARTIFACT_FILES = {  # artifact kind -> (file name in the job's scratch dir, content type)
+    "tracks_csv": ("tracks.csv", "text/csv"),
+    "faps_fap": ("faps.fap", "text/plain"),
+    "faps_csv": ("faps.csv", "text/csv"),
+    "features_npz": ("features.npz", "application/octet-stream"),
+    "audio_wav": ("audio.wav", "audio/wav"),
+}
+
+
+def jsonable(obj):
+    """Plain JSON types from dataclasses, numpy scalars/arrays; non-finite floats -> None."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable(dataclasses.asdict(obj))
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | np.ndarray):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+# -- speech features as one artifact -------------------------------------------------------
+
+
+def save_features(path: Path, features) -> None:
+    """A :class:`~worker.acoustics.features.SpeechFeatures` as .npz (arrays + JSON params)."""
+    arrays = {}
+    for f in dataclasses.fields(features):
+        value = getattr(features, f.name)
+        if f.name == "params":
+            arrays["params_json"] = np.array(json.dumps(jsonable(value)))
+        else:
+            arrays[f.name] = np.asarray(value)
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def load_features(path: Path):
+    from worker.acoustics.features import SpeechFeatures
+
+    with np.load(path, allow_pickle=False) as data:
+        values = {}
+        for f in dataclasses.fields(SpeechFeatures):
+            if f.name == "params":
+                values["params"] = json.loads(str(data["params_json"]))
+            elif f.name == "fps":
+                values["fps"] = float(data["fps"])
+            else:
+                values[f.name] = data[f.name].copy()
+    return SpeechFeatures(**values)
+
+
+# -- process_capture -------------------------------------------------------------------
+
+
+def _capture_failed(session: Session, capture_id: int, message: str) -> None:
+    capture = session.get(Capture, capture_id)
+    if capture is not None:
+        capture.status, capture.error = FAILED, message
+
+
+def _capture_started(session: Session, capture_id: int) -> None:
+    capture = session.get(Capture, capture_id)
+    if capture is not None:
+        capture.status, capture.error = PROCESSING, None
+
+
+def capture_inputs(session: Session, store: MediaStore, capture_id: int):
+    capture = session.get(Capture, capture_id)
+    if capture is None:
+        raise VisproError(f"capture {capture_id} no longer exists")
+    video = store.path_for(_sha(session, capture.video_media_id))
+    audio = (store.path_for(_sha(session, capture.audio_media_id))
+             if capture.audio_media_id is not None else None)
+    return capture, video, audio
+
+
+def _sha(session: Session, media_id: int) -> str:
+    from backend.media import MediaObject
+
+    return session.get(MediaObject, media_id).sha256
+
+
+@job_kind(PROCESS_CAPTURE, target_type="capture", backoff_s=5.0,
+          on_failure=_capture_failed, on_start=_capture_started)
+def run_process_capture(jc) -> None:
+    """Tracking + FAP + acoustics of a whole capture; progress = frames tracked."""
+    from worker.acoustics import compute_features
+    from worker.capture import write_wav
+    from worker.fap.formats import write_fap, write_fap_csv
+    from worker.pipeline import process_capture
+    from worker.tracking import write_tracks_csv
+
+    with jc.session() as session:
+        capture, video, audio = capture_inputs(session, jc.store, jc.target_id)
+        fps = float(capture.fps)
+    jc.progress(0, capture.n_frames)
+    result = process_capture(video, audio, method=jc.params.get("method", "fast"), fps=fps,
+                             progress=jc.progress)
+    jc.check()
+    features = compute_features(result.audio, result.sr, n_frames=result.faps.n_frames,
+                                fps=fps)
+    quality = jsonable(result.quality)
+    jc.store.tmp_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=jc.store.tmp_dir, prefix="job-") as tmp:
+        out = Path(tmp)
+        write_tracks_csv(out / "tracks.csv", result.tracks)
+        write_fap(out / "faps.fap", result.faps)
+        write_fap_csv(out / "faps.csv", result.faps)
+        save_features(out / "features.npz", features)
+        write_wav(out / "audio.wav", result.audio, result.sr)
+        blobs = {kind: jc.put_file(out / name) for kind, (name, _) in ARTIFACT_FILES.items()}
+    n_frames = int(result.faps.n_frames)
+
+    def write(session: Session) -> dict:
+        capture = session.get(Capture, jc.target_id)
+        if capture is None:
+            raise VisproError(f"capture {jc.target_id} was deleted while it was processed")
+        existing = {a.kind: a for a in session.scalars(select(CaptureArtifact).where(
+            CaptureArtifact.capture_id == capture.id)).all()}
+        replaced: list[int] = []
+        ids = {}
+        for kind, blob in blobs.items():
+            media = register(session, blob, content_type=ARTIFACT_FILES[kind][1])
+            ids[kind] = media.id
+            row = existing.get(kind)
+            if row is None:
+                session.add(CaptureArtifact(capture_id=capture.id, kind=kind, media_id=media.id))
+            elif row.media_id != media.id:
+                replaced.append(row.media_id)
+                row.media_id = media.id
+        session.flush()
+        _remove_after_commit(jc, delete_unreferenced(session, replaced))
+        capture.status, capture.error, capture.quality = PROCESSED, None, quality
+        capture.n_frames = n_frames
+        return {"n_frames": n_frames, "artifacts": ids}
+
+    jc.commit(write)
+
+
+def _remove_after_commit(jc, shas: list[str]) -> None:
+    for sha in shas:
+        jc.after_commit(lambda sha=sha: jc.store.remove(sha))
+
+
+# -- stimuli ---------------------------------------------------------------------------
+
+
+def variant_key(*, normalize: bool, exaggerate: float) -> str:
+    """The stimulus variant name: "plain", "normalized", "x1.5", "normalized-x1.5"."""
+    parts = ["normalized"] if normalize else []
+    if float(exaggerate) != 1.0:
+        parts.append(f"x{float(exaggerate):g}")
+    return "-".join(parts) or "plain"
+
+
+def _artifact_path(session: Session, store: MediaStore, capture_id: int, kind: str) -> Path:
+    art = session.scalar(select(CaptureArtifact).where(CaptureArtifact.capture_id == capture_id,
+                                                       CaptureArtifact.kind == kind))
+    if art is None:
+        raise VisproError(f"capture {capture_id} has no {kind} yet: process the capture first")
+    return store.path_for(art.media.sha256)
+
+
+@job_kind(STIMULI, target_type="segment", backoff_s=5.0)
+def run_stimuli(jc) -> None:
+    """Segment x conditions (x one variant) -> Stimulus rows with their media and metrics."""
+    from worker.capture import load_audio
+    from worker.fap.formats import read_fap, read_fap_any
+    from worker.stimuli import make_stimuli, write_stimuli
+
+    params = jc.params
+    normalize = bool(params.get("normalize", False))
+    exaggerate = float(params.get("exaggerate", 1.0))
+    seed = int(params.get("seed", 0))
+    builtin = list(params.get("conditions", []))
+    uploaded = list(params.get("uploaded", []))
+    variant = variant_key(normalize=normalize, exaggerate=exaggerate)
+    with tempfile.TemporaryDirectory(dir=_scratch(jc.store), prefix="job-") as tmp:
+        out = Path(tmp)
+        with jc.session() as session:
+            segment = session.get(Segment, jc.target_id)
+            if segment is None:
+                raise VisproError(f"segment {jc.target_id} no longer exists")
+            capture_id, start_s, end_s = segment.capture_id, segment.start_s, segment.end_s
+            fps = float(segment.capture.fps)
+            faps_path = _artifact_path(session, jc.store, capture_id, "faps_fap")
+            features_path = _artifact_path(session, jc.store, capture_id, "features_npz")
+            audio_path = _artifact_path(session, jc.store, capture_id, "audio_wav")
+            uploads = {u.name: u for u in segment.fap_uploads}
+            external = {}
+            for name in uploaded:
+                upload = uploads.get(name)
+                if upload is None:
+                    raise VisproError(f"segment {jc.target_id} has no uploaded FAP file named "
+                                      f"{name!r}")
+                # The readers choose the format by extension; the store keeps none.
+                link = out / f"upload-{name}{Path(upload.filename).suffix.lower() or '.fap'}"
+                link.symlink_to(jc.store.path_for(_sha(session, upload.media_id)))
+                external[name] = link
+        faps = read_fap(faps_path)
+        features = load_features(features_path)
+        audio = load_audio(audio_path, sr=AUDIO_SR)
+        ext_streams = {name: read_fap_any(path, expected_frames=None, expected_fps=fps)
+                       for name, path in external.items()}
+        jc.progress(1, 3)
+        stimulus_set = make_stimuli(faps, features, audio, AUDIO_SR, segment=(start_s, end_s),
+                                    conditions=builtin, normalize=normalize,
+                                    exaggerate=exaggerate, seed=seed, external=ext_streams)
+        jc.progress(2, 3)
+        written = write_stimuli(stimulus_set, out / "set")
+        audio_blob = jc.put_file(written / "audio.wav")
+        files = {name: (jc.put_file(written / f"{name}.fap"),
+                        jc.put_file(written / f"{name}.csv"))
+                 for name in stimulus_set.stimuli}
+    metrics = jsonable({name: {"metrics": s.metrics, "info": s.info}
+                        for name, s in stimulus_set.stimuli.items()})
+
+    def write(session: Session) -> dict:
+        if session.get(Segment, jc.target_id) is None:
+            raise VisproError(f"segment {jc.target_id} was deleted while its stimuli were made")
+        audio_media = register(session, audio_blob, content_type="audio/wav")
+        existing = {(s.condition, s.variant): s for s in session.scalars(select(Stimulus).where(
+            Stimulus.segment_id == jc.target_id, Stimulus.variant == variant)).all()}
+        replaced: list[int] = []
+        ids = {}
+        for name, (fap_blob, csv_blob) in files.items():
+            fap_media = register(session, fap_blob, content_type="text/plain")
+            csv_media = register(session, csv_blob, content_type="text/csv")
+            stream = stimulus_set.stimuli[name].faps
+            values = dict(fap_media_id=fap_media.id, csv_media_id=csv_media.id,
+                          audio_media_id=audio_media.id, n_frames=int(stream.n_frames),
+                          fps=float(stream.fps), metrics=metrics[name], job_id=jc.job_id,
+                          params={"normalize": normalize, "exaggerate": exaggerate,
+                                  "seed": seed, "uploaded": name in ext_streams})
+            row = existing.get((name, variant))
+            if row is None:
+                row = Stimulus(segment_id=jc.target_id, condition=name, variant=variant,
+                               **values)
+                session.add(row)
+            else:
+                replaced += [row.fap_media_id, row.csv_media_id, row.audio_media_id]
+                for key, value in values.items():
+                    setattr(row, key, value)
+            session.flush()
+            ids[name] = row.id
+        _remove_after_commit(jc, delete_unreferenced(session, replaced))
+        return {"variant": variant, "stimuli": ids}
+
+    jc.commit(write)
+
+
+def _scratch(store: MediaStore) -> Path:
+    store.tmp_dir.mkdir(parents=True, exist_ok=True)
+    return store.tmp_dir

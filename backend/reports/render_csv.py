@@ -1,0 +1,180 @@
+"""CSV renderings of a report (the experimenter's downloads).
+
+:func:`report_to_csv` gives one CSV text per table, keyed by file name; the ballots table
+itself is exported by :func:`backend.reports.ballots.ballots_to_csv` (the report does not
+carry the ballots). Numbers are written at full precision (Python's shortest round-trip
+form); undefined values are empty fields.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+#: File names of :func:`report_to_csv`, in the order of :func:`report_to_csv_text`.
+CSV_TABLES = (
+    "confusion_counts.csv",
+    "scores.csv",
+    "ttests.csv",
+    "bradley_terry.csv",
+    "position_bias.csv",
+    "participants.csv",
+)
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _csv(header: list[str], rows: list[list]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([[_cell(v) for v in row] for row in rows])
+    return out.getvalue()
+
+
+def confusion_csv(report: dict) -> str:
+    """One row per (block, left, right) cell: counts and the participants' letters."""
+    conds = report["conditions"]
+    rows = []
+    for matrix in report["confusion"]:
+        for i, left in enumerate(conds):
+            for j, right in enumerate(conds):
+                a, b = matrix["left_chosen"][i][j], matrix["right_chosen"][i][j]
+                letters = None if matrix["letters"] is None else matrix["letters"][i][j]
+                rows.append([matrix["block"], left, right, a, b, a + b, letters])
+    return _csv(["block", "left", "right", "left_chosen", "right_chosen", "n", "letters"], rows)
+
+
+def scores_csv(report: dict) -> str:
+    """Table 6: one row per condition, a score column per block and over all blocks."""
+    blocks = report["scores"]["by_block"]
+    header = ["condition"] + [f"{b['block']} score" for b in blocks] + ["all blocks score"]
+    rows = []
+    for k, cond in enumerate(report["conditions"]):
+        rows.append(
+            [cond]
+            + [b["scores"][k]["score"] for b in blocks]
+            + [report["scores"]["all_blocks"]["scores"][k]["score"]]
+        )
+    rows.append(
+        ["total"] + [b["total"] for b in blocks] + [report["scores"]["all_blocks"]["total"]]
+    )
+    return _csv(header, rows)
+
+
+TTEST_COLUMNS = [
+    "pair",
+    "block",
+    "condition_1",
+    "condition_2",
+    "n",
+    "mean",
+    "sd",
+    "se",
+    "ci_lower",
+    "ci_upper",
+    "t",
+    "df",
+    "p",
+    "p_holm",
+    "d_z",
+    "note",
+]
+
+
+def ttests_csv(report: dict) -> str:
+    """Table 7 plus Holm p and d_z: one row per pair."""
+    return _csv(TTEST_COLUMNS, [[rec[c] for c in TTEST_COLUMNS] for rec in report["ttests"]])
+
+
+def bradley_terry_csv(report: dict) -> str:
+    """One row per (block, condition); block "all blocks" for the pooled fit."""
+    header = [
+        "block",
+        "condition",
+        "strength",
+        "se",
+        "ci_lower",
+        "ci_upper",
+        "worth",
+        "estimable",
+        "reference",
+        "note",
+    ]
+    fits = [(f["block"], f) for f in report["bradley_terry"]["by_block"]]
+    fits.append(("all blocks", report["bradley_terry"]["all_blocks"]))
+    rows = []
+    for block, fit in fits:
+        for rec in fit["conditions"]:
+            rows.append(
+                [
+                    block,
+                    rec["condition"],
+                    rec["strength"],
+                    rec["se"],
+                    rec["ci_lower"],
+                    rec["ci_upper"],
+                    rec["worth"],
+                    fit["estimable"],
+                    fit["reference"],
+                    fit["note"],
+                ]
+            )
+    return _csv(header, rows)
+
+
+def position_bias_csv(report: dict) -> str:
+    header = ["ballots", "n", "n_left", "proportion_left", "ci_lower", "ci_upper", "p"]
+    rows = [
+        [name] + [test[c] for c in header[1:]] for name, test in report["position_bias"].items()
+    ]
+    return _csv(header, rows)
+
+
+def participants_csv(report: dict) -> str:
+    """Every participant, whether included, the facts the rules read and the reasons."""
+    reasons = {
+        e["participant"]: "; ".join(r["text"] for r in e["reasons"]) for e in report["excluded"]
+    }
+    header = [
+        "participant",
+        "included",
+        "n_main",
+        "n_practice",
+        "n_attention",
+        "n_failed_checks",
+        "n_missing_pairs",
+        "median_response_ms",
+        "reasons",
+    ]
+    rows = [
+        [p[c] for c in header[:-1]] + [reasons.get(p["participant"], "")]
+        for p in report["participants"]
+    ]
+    return _csv(header, rows)
+
+
+def report_to_csv(report: dict) -> dict[str, str]:
+    """The report's tables as CSV texts, keyed by file name (:data:`CSV_TABLES`)."""
+    return {
+        "confusion_counts.csv": confusion_csv(report),
+        "scores.csv": scores_csv(report),
+        "ttests.csv": ttests_csv(report),
+        "bradley_terry.csv": bradley_terry_csv(report),
+        "position_bias.csv": position_bias_csv(report),
+        "participants.csv": participants_csv(report),
+    }
+
+
+def report_to_csv_text(report: dict) -> str:
+    """All tables in one text: each preceded by a ``# name.csv`` line, a blank line between."""
+    parts = [f"# {name}\n{text}" for name, text in report_to_csv(report).items()]
+    return "\n".join(parts)

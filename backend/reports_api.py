@@ -1,0 +1,114 @@
+"""Report routes: a study's ballots from the database through backend/reports.
+
+The ballots table handed to :func:`backend.reports.build_report` has one row per ballot:
+participant ``P<n>`` (the session's participant number; external ids stay in the
+participants listing), block label, left/right condition, choice (left/right), trial_index,
+response_ms, kind (main/practice/attention), plays, block_position (1-based in that
+participant's session) and expected (attention checks), so exclusions are computed there.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query
+from fastapi.responses import HTMLResponse, PlainTextResponse
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.db import SessionDep
+from backend.errors import Conflict, NotFound
+from backend.reports import build_report, report_to_csv, report_to_html
+from backend.reports.ballots import ballots_from_columns, ballots_to_csv
+from backend.sessions.models import Ballot, ParticipantSession
+from backend.studies import ordering
+from backend.studies.deps import CurrentStudy
+from backend.studies.models import Study
+
+router = APIRouter(prefix="/api/studies", tags=["reports"])
+
+CsvTable = Literal["all", "confusion_counts", "scores", "ttests", "bradley_terry",
+                   "position_bias", "participants", "ballots"]
+
+
+def ballot_columns(*, session: Session, study: Study) -> dict[str, list]:
+    """The study's ballots as columns (see the module docstring), in (participant, trial)."""
+    labels = [b.label for b in study.blocks]
+    orders = ordering.block_orders(len(labels)) if labels else [()]
+    rows = session.execute(
+        select(ParticipantSession.ordinal, ParticipantSession.group, Ballot.block_position,
+               Ballot.left_condition, Ballot.right_condition, Ballot.choice,
+               Ballot.trial_index, Ballot.response_ms, Ballot.kind, Ballot.plays,
+               Ballot.expected)
+        .join(ParticipantSession, Ballot.session_id == ParticipantSession.id)
+        .where(ParticipantSession.study_id == study.id)
+        .order_by(ParticipantSession.ordinal, Ballot.trial_index)
+    ).all()
+    # position of design block b in group g's session order, 1-based
+    in_session = [{b: k + 1 for k, b in enumerate(row)} for row in orders]
+    cols: dict[str, list] = {name: [] for name in (
+        "participant", "block", "left", "right", "choice", "trial_index", "response_ms",
+        "kind", "plays", "block_position", "expected")}
+    for (ordinal, group, block, left, right, choice, index, rt, kind, plays,
+         expected) in rows:
+        cols["participant"].append(f"P{ordinal}")
+        cols["block"].append(labels[block])
+        cols["left"].append(left)
+        cols["right"].append(right)
+        cols["choice"].append(choice)
+        cols["trial_index"].append(index)
+        cols["response_ms"].append(rt)
+        cols["kind"].append(kind)
+        cols["plays"].append(plays)
+        cols["block_position"].append(in_session[group % len(orders)][block])
+        cols["expected"].append(expected or "")
+    return cols
+
+
+def study_report(*, session: Session, study: Study) -> dict:
+    columns = ballot_columns(session=session, study=study)
+    if not columns["participant"]:
+        raise Conflict(f"study {study.slug!r} has no ballots yet: nothing to report")
+    report = build_report(columns, conditions=list(study.conditions),
+                          block_order=[b.label for b in study.blocks],
+                          exclusion_rules=study.exclusions)
+    report["study"] = {"id": study.id, "slug": study.slug, "title": study.title,
+                       "question": study.question, "status": study.status}
+    return report
+
+
+@router.get("/{study_id}/report")
+def get_report(study: CurrentStudy, session: SessionDep) -> dict:
+    """The full report (confusion matrices, scores, t-tests, Bradley-Terry, exclusions)."""
+    return study_report(session=session, study=study)
+
+
+@router.get("/{study_id}/report.csv", response_class=PlainTextResponse)
+def get_report_csv(study: CurrentStudy, session: SessionDep,
+                   table: Annotated[CsvTable, Query()] = "all") -> PlainTextResponse:
+    """One table of the report as CSV (``all``: every table, each after a ``# name`` line)."""
+    if table == "ballots":
+        columns = ballot_columns(session=session, study=study)
+        if not columns["participant"]:
+            raise Conflict(f"study {study.slug!r} has no ballots yet")
+        text = ballots_to_csv(ballots_from_columns(
+            columns, conditions=list(study.conditions),
+            block_order=[b.label for b in study.blocks]))
+    else:
+        tables = report_to_csv(study_report(session=session, study=study))
+        if table == "all":
+            text = "\n".join(f"# {name}\n{body}" for name, body in tables.items())
+        else:
+            name = f"{table}.csv"
+            if name not in tables:  # pragma: no cover - CsvTable mirrors report_to_csv
+                raise NotFound(f"the report has no table {table!r}")
+            text = tables[name]
+    filename = f"{study.slug}-{table}.csv"
+    return PlainTextResponse(text, media_type="text/csv; charset=utf-8", headers={
+        "Content-Disposition": f'attachment; filename="{filename}"'})
+
+
+@router.get("/{study_id}/report.html", response_class=HTMLResponse)
+def get_report_html(study: CurrentStudy, session: SessionDep) -> HTMLResponse:
+    report = study_report(session=session, study=study)
+    return HTMLResponse(report_to_html(report, title=f"Report: {study.title}"))

@@ -1,0 +1,84 @@
+"""vispro's settings: one ``Settings`` class, read nowhere else but :func:`get_settings`.
+
+Environment variables use the ``VISPRO_`` prefix (``VISPRO_DATA_DIR``, ``VISPRO_SECRET_KEY``
+...); ``DATABASE_URL`` and ``REDIS_URL`` are also read without the prefix, as deployment
+platforms set them. The embedded default keeps everything under one data directory: the
+SQLite database, the Huey queue file and the media store.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import AliasChoices, Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEV_SECRET = "development-only-secret-change-me"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="VISPRO_", extra="ignore")
+
+    environment: Literal["development", "test", "production"] = "development"
+    data_dir: Path = Path("./vispro-data")
+    database_url: str | None = Field(
+        default=None, validation_alias=AliasChoices("VISPRO_DATABASE_URL", "DATABASE_URL")
+    )
+    redis_url: str | None = Field(
+        default=None, validation_alias=AliasChoices("VISPRO_REDIS_URL", "REDIS_URL")
+    )
+    secret_key: str = DEV_SECRET
+    # uploads
+    max_upload_bytes: int = 2 * 1024**3  # a 10-minute lossless 640x480 capture is ~1.5 GB
+    # jobs
+    job_heartbeat_s: float = 5.0
+    job_stale_after_s: float = 30.0  # a heartbeat older than this means the worker died
+    job_max_attempts: int = 3
+    # participant sessions
+    session_slot_timeout_s: float = 2 * 3600.0  # abandoned sessions release their slot
+    cookie_secure: bool | None = None  # None: Secure when the request came over HTTPS
+
+    @model_validator(mode="after")
+    def _refuse_default_secret(self) -> Settings:
+        if self.environment == "production" and self.secret_key == DEV_SECRET:
+            raise ValueError(
+                "VISPRO_SECRET_KEY must be set to a long random value in production "
+                "(for example: python -c 'import secrets; print(secrets.token_urlsafe(48))')"
+            )
+        return self
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            url = self.database_url
+            if url.startswith("postgresql://"):
+                url = "postgresql+psycopg://" + url[len("postgresql://"):]
+            return url
+        return f"sqlite:///{(self.data_dir / 'vispro.db').resolve()}"
+
+    @property
+    def media_dir(self) -> Path:
+        return self.data_dir / "media"
+
+    @property
+    def queue_path(self) -> Path:
+        return self.data_dir / "queue.db"
+
+    def ensure_dirs(self) -> None:
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self.media_dir.mkdir(parents=True, exist_ok=True)
+
+
+@functools.lru_cache
+def get_settings() -> Settings:
+    return Settings()
+
+
+def settings_for_data_dir(data_dir: str | os.PathLike[str] | None, **overrides) -> Settings:
+    """Settings for a CLI run with ``--data-dir`` (or the environment's default)."""
+    if data_dir is not None:
+        overrides["data_dir"] = Path(data_dir)
+    return Settings(**overrides)

@@ -1,0 +1,93 @@
+"""Experimenter routes for studies: design, publishing, orders, progress."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Request, Response
+from pydantic import BaseModel
+from sqlalchemy import select
+
+from backend.auth.deps import ExperimenterUser
+from backend.db import SessionDep
+from backend.sessions.models import ParticipantSession
+from backend.studies import service
+from backend.studies.deps import CurrentStudy
+from backend.studies.schemas import OrderOut, ProgressOut, StudyCreate, StudyOut, StudyUpdate
+
+router = APIRouter(prefix="/api/studies", tags=["studies"])
+
+
+class ParticipantOut(BaseModel):
+    session_id: int
+    participant: int
+    external_id: str | None
+    group: int
+    status: str
+    answered: int
+    trial_count: int
+    started_at: str
+    last_seen_at: str
+    completed_at: str | None
+
+
+@router.get("", response_model=list[StudyOut])
+def list_studies(user: ExperimenterUser, session: SessionDep) -> list[StudyOut]:
+    return [service.study_out(s) for s in service.list_studies(session=session, user=user)]
+
+
+@router.post("", response_model=StudyOut, status_code=201)
+def create_study(body: StudyCreate, user: ExperimenterUser, session: SessionDep) -> StudyOut:
+    return service.study_out(service.create_study(session=session, owner=user, study_in=body))
+
+
+@router.get("/{study_id}", response_model=StudyOut)
+def get_study(study: CurrentStudy) -> StudyOut:
+    return service.study_out(study)
+
+
+@router.patch("/{study_id}", response_model=StudyOut)
+def update_study(body: StudyUpdate, study: CurrentStudy, session: SessionDep) -> StudyOut:
+    return service.study_out(service.update_study(session=session, study=study, study_in=body))
+
+
+@router.delete("/{study_id}", status_code=204)
+def delete_study(study: CurrentStudy, session: SessionDep) -> Response:
+    service.delete_study(session=session, study=study)
+    return Response(status_code=204)
+
+
+@router.post("/{study_id}/publish", response_model=StudyOut)
+def publish_study(study: CurrentStudy, request: Request, session: SessionDep) -> StudyOut:
+    media_root = request.app.state.settings.media_dir
+    return service.study_out(service.publish_study(session=session, study=study,
+                                                   media_root=media_root))
+
+
+@router.post("/{study_id}/close", response_model=StudyOut)
+def close_study(study: CurrentStudy, session: SessionDep) -> StudyOut:
+    return service.study_out(service.close_study(session=session, study=study))
+
+
+@router.get("/{study_id}/orders/{participant}", response_model=OrderOut)
+def get_order(study: CurrentStudy, session: SessionDep,
+              participant: Annotated[int, Path(ge=1, le=1_000_000)]) -> OrderOut:
+    """The trial order of participant n (1-based), like the thesis's Table 3."""
+    return service.order_for(session=session, study=study, participant=participant)
+
+
+@router.get("/{study_id}/progress", response_model=ProgressOut)
+def get_progress(study: CurrentStudy, request: Request, session: SessionDep) -> ProgressOut:
+    timeout = request.app.state.settings.session_slot_timeout_s
+    return service.progress(session=session, study=study, slot_timeout_s=timeout)
+
+
+@router.get("/{study_id}/participants", response_model=list[ParticipantOut])
+def list_participants(study: CurrentStudy, session: SessionDep) -> list[ParticipantOut]:
+    rows = session.scalars(select(ParticipantSession).where(
+        ParticipantSession.study_id == study.id).order_by(ParticipantSession.ordinal))
+    return [ParticipantOut(
+        session_id=r.id, participant=r.ordinal, external_id=r.external_id, group=r.group,
+        status=r.status, answered=r.answered, trial_count=r.trial_count,
+        started_at=r.started_at.isoformat(), last_seen_at=r.last_seen_at.isoformat(),
+        completed_at=r.completed_at.isoformat() if r.completed_at else None) for r in rows]

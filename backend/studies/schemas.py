@@ -1,0 +1,142 @@
+"""Request and response bodies of the study routes."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+CONDITION_PATTERN = r"^[A-Za-z0-9_\-]{1,64}$"
+SLUG_PATTERN = r"^[a-z0-9][a-z0-9\-]{2,63}$"
+DEFAULT_CONDITIONS = ["NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH"]
+
+
+class ExclusionRulesIn(BaseModel):
+    """Mirrors backend.reports.exclusions.ExclusionRules; applied when a report is built."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    max_failed_checks: int | None = Field(default=0, ge=0, le=1000)
+    min_median_response_ms: float | None = Field(default=None, ge=0, le=3_600_000)
+    exclude_incomplete: bool = True
+    participants: list[str] = Field(default_factory=list, max_length=10_000)
+
+
+class BlockIn(BaseModel):
+    label: str = Field(min_length=1, max_length=100)
+    segment_id: int | None = Field(default=None, ge=1)
+    stimuli: dict[str, int] = Field(
+        default_factory=dict,
+        description="stimulus id for each condition; all are needed before publishing",
+    )
+
+
+class PairIn(BaseModel):
+    left: str = Field(pattern=CONDITION_PATTERN)
+    right: str = Field(pattern=CONDITION_PATTERN)
+
+
+class StudyDesignFields(BaseModel):
+    question: str | None = Field(default=None, min_length=1, max_length=2000)
+    conditions: list[str] | None = Field(default=None, min_length=1, max_length=16)
+    blocks: list[BlockIn] | None = Field(default=None, max_length=50)
+    pairs: list[PairIn] | None = Field(
+        default=None, max_length=1024,
+        description="ordered pairs shown in every block; omitted: all ordered pairs "
+        "including identical ones (16 for 4 conditions)",
+    )
+    practice_trials: int | None = Field(default=None, ge=0, le=20)
+    attention_checks: int | None = Field(default=None, ge=0, le=10,
+                                         description="attention checks per block")
+    max_replays: int | None = Field(default=None, ge=0, le=20)
+
+
+class StudyCreate(StudyDesignFields):
+    title: str = Field(min_length=1, max_length=200)
+    slug: str | None = Field(default=None, pattern=SLUG_PATTERN)
+    participant_target: int | None = Field(default=None, ge=1, le=1_000_000)
+    completion_code: str | None = Field(default=None, min_length=1, max_length=64)
+    redirect_url: str | None = Field(default=None, max_length=2000,
+                                     pattern=r"^https?://[^\s]+$")
+    exclusions: ExclusionRulesIn | None = None
+
+
+class StudyUpdate(StudyDesignFields):
+    """Design fields may change only in draft; the others at any time."""
+
+    title: str | None = Field(default=None, min_length=1, max_length=200)
+    participant_target: int | None = Field(default=None, ge=1, le=1_000_000)
+    completion_code: str | None = Field(default=None, min_length=1, max_length=64)
+    redirect_url: str | None = Field(default=None, max_length=2000,
+                                     pattern=r"^https?://[^\s]+$")
+    exclusions: ExclusionRulesIn | None = None
+
+
+class BlockOut(BaseModel):
+    id: int
+    position: int
+    label: str
+    segment_id: int | None
+    stimuli: dict[str, int]
+
+
+class StudyOut(BaseModel):
+    id: int
+    owner_id: int
+    title: str
+    slug: str
+    question: str
+    status: Literal["draft", "open", "closed"]
+    conditions: list[str]
+    blocks: list[BlockOut]
+    pairs: list[PairIn]
+    practice_trials: int
+    attention_checks: int
+    max_replays: int
+    participant_target: int | None
+    completion_code: str | None
+    redirect_url: str | None
+    exclusions: ExclusionRulesIn
+    seed: int
+    trials_per_session: int
+    participant_link: str
+    created_at: datetime
+    published_at: datetime | None
+    closed_at: datetime | None
+
+
+class OrderTrialOut(BaseModel):
+    order: int = Field(description="1-based, as in Table 3")
+    trial_index: int
+    kind: str
+    block: str
+    left: str
+    right: str
+    left_stimulus_id: int
+    right_stimulus_id: int
+    left_frozen: bool
+    right_frozen: bool
+    expected: str | None
+
+
+class OrderOut(BaseModel):
+    participant: int = Field(description="participant number n (1-based)")
+    session_id: int | None = Field(description="null: a preview for a participant to come")
+    seed: int
+    group: int
+    block_order: list[str]
+    trials: list[OrderTrialOut]
+
+
+class ProgressOut(BaseModel):
+    status: str
+    participant_target: int | None
+    sessions_started: int
+    sessions_completed: int
+    sessions_active: int
+    sessions_abandoned: int
+    ballots: int
+    completed_per_group: list[int]
+    ballots_per_trial_kind: dict[str, int]

@@ -1,0 +1,147 @@
+"""Tracking speed on one core: decoding alone, the whole pipeline per method, peak memory.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_tracking.py [--seconds 120] [--long] [--work DIR]
+
+Renders (or reuses, when DIR already holds one with the same length and seed) a synthetic
+640x480 FFV1 capture (worker.synth.render_capture), then prints, with the process pinned
+to one CPU and the BLAS/OpenMP/OpenCV thread pools set to one thread:
+
+- fps of decoding alone (worker.capture.iter_grid_frames, frames discarded);
+- fps of the whole tracking pipeline (decode + segment + label + track + fill) per method,
+  the ratio pipeline/decode, and the per-frame cost of tracking itself (pipeline - decode);
+- peak memory (ru_maxrss of a fresh subprocess) of the fast method on this capture and, with
+  ``--long``, on a 10-minute capture (rendered once, which takes several minutes).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+             "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"  # before numpy is imported: one core means one BLAS thread
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+SEED = 2026
+
+
+def pin_one_core() -> None:
+    """One CPU for this process (and its decoder threads), one thread for OpenCV."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    if hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+
+
+def ensure_capture(work: Path, seconds: float):
+    """The capture for ``seconds`` in ``work``, rendered unless it is already there."""
+    from worker.synth import render_capture
+
+    out = work / f"capture_{int(round(seconds))}s_seed{SEED}"
+    meta = out / "synth.json"
+    if meta.exists():
+        m = json.loads(meta.read_text())
+        if m.get("seconds") == seconds and m.get("seed") == SEED and (out / "video.mkv").exists():
+            return out
+    t = time.perf_counter()
+    print(f"rendering a {seconds:g} s capture into {out} ...", flush=True)
+    render_capture(out, seconds=seconds, seed=SEED)
+    print(f"  rendered in {time.perf_counter() - t:.1f} s", flush=True)
+    return out
+
+
+def time_decode(video: Path) -> tuple[int, float]:
+    from worker.capture import iter_grid_frames
+
+    t = time.perf_counter()
+    n = 0
+    for _ in iter_grid_frames(video):
+        n += 1
+    return n, time.perf_counter() - t
+
+
+def time_pipeline(video: Path, method: str):
+    from worker.tracking import track_video
+
+    t = time.perf_counter()
+    tracks = track_video(video, method=method)
+    return tracks, time.perf_counter() - t
+
+
+def peak_memory_mb(video: Path, method: str = "fast") -> float:
+    """ru_maxrss of a fresh interpreter that tracks ``video`` (MiB)."""
+    code = (
+        "import os, resource, sys\n"
+        "import cv2; cv2.setNumThreads(1)\n"
+        f"sys.path.insert(0, {str(REPO)!r})\n"
+        "from worker.tracking import track_video\n"
+        f"track_video({str(video)!r}, method={method!r})\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    env = dict(os.environ)
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True, env=env)
+    return int(out.stdout.strip().splitlines()[-1]) / 1024.0  # Linux reports KiB
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_tracking", description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=120.0,
+                        help="length of the benchmark capture (default 120)")
+    parser.add_argument("--long", action="store_true",
+                        help="also measure peak memory on a 10-minute capture")
+    parser.add_argument("--methods", default="fast,thesis")
+    parser.add_argument("--work", default=os.path.join(tempfile.gettempdir(),
+                                                       "vispro_bench_tracking"),
+                        help="where captures are rendered and reused")
+    args = parser.parse_args(argv)
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+
+    cap = ensure_capture(work, args.seconds)
+    pin_one_core()
+    video = cap / "video.mkv"
+    print(f"capture: {video} (640x480 FFV1, {args.seconds:g} s), one core")
+
+    n, dt = time_decode(video)
+    dec_fps = n / dt
+    print(f"decode alone:           {dec_fps:8.0f} fps  ({n} frames, {dt:.2f} s)")
+    for method in [m.strip() for m in args.methods.split(",") if m.strip()]:
+        tracks, t_pipe = time_pipeline(video, method)
+        fps = tracks.n_frames / t_pipe
+        track_ms = 1e3 * (t_pipe - dt) / tracks.n_frames
+        track_fps = 1e3 / track_ms if track_ms > 0 else float("inf")
+        print(f"pipeline {method:>6}:        {fps:8.0f} fps  (ratio pipeline/decode "
+              f"{fps / dec_fps:.2f}; tracking itself {track_ms:.3f} ms/frame = "
+              f"{track_fps:.0f} fps; full-frame detections "
+              f"{tracks.quality.full_frame_detections})")
+
+    mem = peak_memory_mb(video)
+    print(f"peak memory, fast, {args.seconds:g} s capture: {mem:7.1f} MiB")
+    if args.long:
+        long_cap = ensure_capture(work, 600.0)
+        mem_long = peak_memory_mb(long_cap / "video.mkv")
+        n_long = 18000
+        arrays_mb = n_long * 17 * (2 * 8 + 1) / 2**20  # positions float64 + seen bool
+        print(f"peak memory, fast, 600 s capture: {mem_long:7.1f} MiB "
+              f"(of which the (n,17,2) and (n,17) arrays: {arrays_mb:.1f} MiB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

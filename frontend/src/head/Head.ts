@@ -1,0 +1,39 @@
+/**
+ * One animated head: the shared model geometry, its own material (rotation uniform) and
+ * morph influences. `setFrame` is the only per-frame call: FAP values in, GPU state out.
+ */
+
+import * as THREE from "three";
+
+import { FAP_FRAME_LENGTH, type FapFrame, headRotationFromFrame, influencesFromFrame } from "./deform";
+import { HeadMaterial } from "./HeadMaterial";
+import { buildHeadModel, type HeadModel } from "./model";
+
+export class Head {
+  readonly model: HeadModel;
+  readonly mesh: THREE.Mesh;
+  readonly material: HeadMaterial;
+  private influences: number[];
+
+  constructor() {
+    this.model = buildHeadModel();
+    this.material = new HeadMaterial(this.model.pivot);
+    this.mesh = new THREE.Mesh(this.model.geometry, this.material);
+    this.mesh.frustumCulled = false;
+    this.mesh.updateMorphTargets();
+    this.influences = new Array<number>(this.model.morphFaps.length).fill(0);
+    this.mesh.morphTargetInfluences = this.influences;
+    this.setFrame(new Float32Array(FAP_FRAME_LENGTH));
+  }
+
+  /** Pose the head with one frame of FAP values (index = FAP number). */
+  setFrame(frame: FapFrame): void {
+    influencesFromFrame(frame, this.model.morphFaps, this.influences);
+    this.material.setRotation(headRotationFromFrame(frame));
+  }
+
+  /** Releases the material; the geometry is shared by every head on the page and kept. */
+  dispose(): void {
+    this.material.dispose();
+  }
+}

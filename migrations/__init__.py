@@ -1,0 +1,1 @@
+"""vispro's Alembic migrations (env.py, versions/); :mod:`migrations.runner` applies them."""

@@ -1,0 +1,37 @@
+# Shared set-up for scripts/run and scripts/test: creates or reuses .venv and installs vispro.
+# Sourced, not executed.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+find_python() {
+  for candidate in python3.11 "$HOME/.pyenv/versions/3.11.7/bin/python3" python3; do
+    if command -v "$candidate" >/dev/null 2>&1 &&
+       "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+      echo "$candidate"; return 0
+    fi
+  done
+  echo "vispro needs Python 3.11 (python3.11 not found)" >&2
+  return 1
+}
+
+ensure_venv() {
+  if [ ! -x .venv/bin/python ]; then
+    "$(find_python)" -m venv .venv
+    .venv/bin/pip install -q --upgrade pip
+  fi
+  # Reinstall only when pyproject.toml changed since the last install.
+  local stamp=.venv/.vispro-installed
+  if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+    .venv/bin/pip install -q -e '.[dev]'
+    touch "$stamp"
+  fi
+}
+
+ensure_frontend() {
+  [ -f frontend/package.json ] || return 0
+  if [ ! -d frontend/node_modules ] || [ frontend/package-lock.json -nt frontend/node_modules ]; then
+    (cd frontend && npm ci --no-audit --no-fund --loglevel=error)
+  fi
+  (cd frontend && npm run --silent build)
+}

@@ -1,0 +1,208 @@
+"""Fixtures for the backend tests: a migrated database on SQLite and on PostgreSQL.
+
+The ``database_url`` fixture is parametrised over both engines; each test session creates a
+fresh SQLite file and a fresh PostgreSQL database (dropped at the end), and applies the
+Alembic migrations to them, so the migrations are tested too. Between tests every table is
+emptied (the app commits for real, which the race tests need).
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, text
+from sqlalchemy.engine import make_url
+
+from migrations import runner as migrations
+from backend.app import create_app
+from backend.auth import service as auth_service
+from backend.captures.models import Capture, Segment, Stimulus
+from backend.db import Base
+from backend.media import MediaStore, register
+from backend.settings import Settings
+
+PG_SERVER_URL = os.environ.get("VISPRO_TEST_PG_URL",
+                               "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+CONDITIONS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
+PASSWORD = "correct horse battery"
+
+
+def _pg_available() -> bool:
+    try:
+        engine = create_engine(PG_SERVER_URL, connect_args={"connect_timeout": 2})
+        with engine.connect():
+            pass
+        engine.dispose()
+        return True
+    except Exception:
+        return False
+
+
+@pytest.fixture(scope="session", params=["sqlite", "postgresql"])
+def database_url(request, tmp_path_factory) -> Iterator[str]:
+    if request.param == "sqlite":
+        url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'vispro.db'}"
+        migrations.upgrade(url)
+        yield url
+        return
+    if not _pg_available():
+        pytest.skip(f"PostgreSQL not reachable at {PG_SERVER_URL}")
+    name = f"vispro_test_{uuid.uuid4().hex[:10]}"
+    admin = create_engine(PG_SERVER_URL, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    url = make_url(PG_SERVER_URL).set(database=name).render_as_string(hide_password=False)
+    try:
+        migrations.upgrade(url)
+        yield url
+    finally:
+        with admin.connect() as conn:
+            conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        admin.dispose()
+
+
+@pytest.fixture
+def settings(database_url, tmp_path) -> Settings:
+    return Settings(environment="test", data_dir=tmp_path / "data", database_url=database_url,
+                    session_slot_timeout_s=3600.0)
+
+
+def _empty_tables(engine) -> None:
+    with engine.begin() as conn:
+        for table in reversed(Base.metadata.sorted_tables):
+            conn.execute(table.delete())
+
+
+@pytest.fixture
+def app(settings):
+    application = create_app(settings)
+    yield application
+    _empty_tables(application.state.engine)
+    application.state.engine.dispose()
+
+
+@pytest.fixture
+def db(app):
+    """A session on the app's database (commits are real)."""
+    with app.state.sessionmaker() as session:
+        yield session
+
+
+@pytest.fixture
+def client(app) -> Iterator[TestClient]:
+    with TestClient(app) as c:
+        yield c
+
+
+def make_user(db, role: str = "experimenter", email: str | None = None):
+    email = email or f"{role}-{secrets.token_hex(4)}@example.org"
+    return auth_service.create_user(session=db, email=email, password=PASSWORD, role=role,
+                                    cheap_hash=True)
+
+
+def login(client: TestClient, user) -> str:
+    """Log ``client`` in as ``user``; sets the CSRF header for later unsafe requests."""
+    resp = client.post("/api/auth/login", json={"email": user.email, "password": PASSWORD})
+    assert resp.status_code == 200, resp.text
+    csrf = resp.json()["csrf_token"]
+    client.headers["X-CSRF-Token"] = csrf
+    return csrf
+
+
+@pytest.fixture
+def experimenter(db):
+    return make_user(db, "experimenter")
+
+
+@pytest.fixture
+def admin(db):
+    return make_user(db, "admin")
+
+
+@pytest.fixture
+def exp_client(client, experimenter) -> TestClient:
+    login(client, experimenter)
+    return client
+
+
+@dataclass
+class DemoStimuli:
+    capture_id: int
+    segments: list[tuple[int, dict[str, int]]]  # (segment id, {condition: stimulus id})
+
+
+def make_stimuli(db, settings, *, n_segments: int = 2,
+                 conditions=CONDITIONS) -> DemoStimuli:
+    """Segments with one stimulus per condition, each with real (small) files in the store."""
+    store = MediaStore(settings.media_dir)
+
+    def media(data: bytes, content_type: str):
+        return register(db, store.put_bytes(data), content_type=content_type)
+
+    video = media(b"video-" + secrets.token_bytes(8), "video/x-matroska")
+    capture = Capture(name="synthetic", status="processed", source="demo",
+                      video_media_id=video.id, width=640, height=480, n_frames=900, fps=30.0,
+                      duration_s=30.0, codec="ffv1")
+    db.add(capture)
+    db.flush()
+    out = []
+    for k in range(n_segments):
+        segment = Segment(capture_id=capture.id, label=f"S{k + 1}", start_s=10.0 * k,
+                          end_s=10.0 * k + 8.0, start_frame=300 * k, n_frames=240)
+        db.add(segment)
+        db.flush()
+        audio = media(b"RIFF" + secrets.token_bytes(32), "audio/wav")
+        ids = {}
+        for cond in conditions:
+            fap = media(f"fap {cond} {k} {secrets.token_hex(4)}".encode(), "text/plain")
+            csv = media(f"frame,{cond}\n0,{k}\n".encode() + secrets.token_bytes(4), "text/csv")
+            stim = Stimulus(segment_id=segment.id, condition=cond, variant="default",
+                            params={}, fap_media_id=fap.id, csv_media_id=csv.id,
+                            audio_media_id=audio.id, n_frames=240, fps=30.0)
+            db.add(stim)
+            db.flush()
+            ids[cond] = stim.id
+        out.append((segment.id, ids))
+    db.commit()
+    return DemoStimuli(capture.id, out)
+
+
+def study_body(stimuli: DemoStimuli, **overrides) -> dict:
+    body = {
+        "title": "Experiment 1",
+        "blocks": [{"label": f"S{k + 1}", "segment_id": seg, "stimuli": dict(ids)}
+                   for k, (seg, ids) in enumerate(stimuli.segments)],
+        "practice_trials": 2,
+        "attention_checks": 1,
+        "completion_code": "THANKS-42",
+    }
+    body.update(overrides)
+    return body
+
+
+@pytest.fixture
+def stimuli(db, settings) -> DemoStimuli:
+    return make_stimuli(db, settings)
+
+
+@pytest.fixture
+def open_study(exp_client, stimuli) -> dict:
+    """A published study (2 blocks x 16 pairs + 1 attention check each, 2 practice)."""
+    resp = exp_client.post("/api/studies", json=study_body(stimuli))
+    assert resp.status_code == 201, resp.text
+    study = resp.json()
+    resp = exp_client.post(f"/api/studies/{study['id']}/publish")
+    assert resp.status_code == 200, resp.text
+    return resp.json()
+
+
+@pytest.fixture
+def body_for():
+    """``body_for(stimuli, **overrides)``: a StudyCreate body on those stimuli."""
+    return study_body

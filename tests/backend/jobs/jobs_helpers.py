@@ -1,0 +1,113 @@
+"""Helpers of the jobs/captures suite (settings, Redis, worker subprocesses, waiting)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from backend.settings import Settings
+
+REDIS_URL = "redis://127.0.0.1:6379/7"  # this suite's own Redis database
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[2]
+
+
+def make_settings(tmp_path: Path, database_url: str, *, redis: bool, **overrides) -> Settings:
+    values = dict(
+        environment="test",
+        data_dir=tmp_path / "data",
+        database_url=database_url,
+        redis_url=REDIS_URL if redis else None,
+        job_heartbeat_s=0.2,
+        job_stale_after_s=1.5,
+        job_max_attempts=3,
+    )
+    values.update(overrides)
+    settings = Settings(**values)
+    settings.ensure_dirs()
+    return settings
+
+
+def flush_redis_db() -> None:
+    import redis
+
+    redis.Redis.from_url(REDIS_URL).flushdb()
+
+
+class WorkerProcess:
+    """``run_worker`` in a subprocess of its own process group (killable as a whole)."""
+
+    def __init__(self, settings: Settings, log_path: Path) -> None:
+        env = dict(os.environ)
+        env.update(
+            {
+                "VISPRO_ENVIRONMENT": "test",
+                "VISPRO_DATA_DIR": str(settings.data_dir),
+                "DATABASE_URL": settings.database_url or "",
+                "VISPRO_JOB_HEARTBEAT_S": str(settings.job_heartbeat_s),
+                "VISPRO_JOB_STALE_AFTER_S": str(settings.job_stale_after_s),
+                "VISPRO_JOB_MAX_ATTEMPTS": str(settings.job_max_attempts),
+                "PYTHONPATH": str(REPO),
+            }
+        )
+        env.pop("REDIS_URL", None)
+        if settings.redis_url:
+            env["REDIS_URL"] = settings.redis_url
+        self.log_path = log_path
+        self._log = open(log_path, "ab")  # noqa: SIM115 (closed in wait/kill)
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE / "jobs_worker_main.py")],
+            cwd=REPO,
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def signal(self, sig: int) -> None:
+        os.killpg(self.proc.pid, sig)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.signal(signal.SIGKILL)
+        self.proc.wait(10)
+        self._log.close()
+
+    def stop(self, timeout_s: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.signal(signal.SIGTERM)
+        try:
+            rc = self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.signal(signal.SIGKILL)
+            rc = self.proc.wait(5)
+        self._log.close()
+        return rc
+
+    def wait_ready(self, timeout_s: float = 30.0) -> WorkerProcess:
+        """Block until the worker logged that its consumer runs."""
+        wait_for(lambda: "consumer thread(s)" in self.log_text() or self.proc.poll() is not None,
+                 timeout_s=timeout_s, what="the worker to start")
+        assert self.proc.poll() is None, self.log_text()
+        return self
+
+    def log_text(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+
+def wait_for(predicate, *, timeout_s: float, interval_s: float = 0.05, what: str = "condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")

@@ -1,0 +1,84 @@
+"""Trial orders: pure functions of (design, seed, group)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+
+from backend.studies import ordering
+
+CONDS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
+
+
+def design(n_blocks=2, practice=2, attention=1):
+    blocks = tuple(
+        ordering.BlockDesign(position=b, block_id=100 + b, label=f"S{b + 1}",
+                             stimuli={c: 10 * b + k for k, c in enumerate(CONDS)})
+        for b in range(n_blocks))
+    return ordering.Design(blocks=blocks, pairs=tuple(ordering.all_ordered_pairs(CONDS)),
+                           practice_trials=practice, attention_checks=attention,
+                           attention_condition="GROUND_TRUTH")
+
+
+def test_all_ordered_pairs_are_the_16_of_table_3():
+    pairs = ordering.all_ordered_pairs(CONDS)
+    assert len(pairs) == 16 and len(set(pairs)) == 16
+    assert ("RANDOM", "SPEECH_DRIVEN") in pairs and ("SPEECH_DRIVEN", "RANDOM") in pairs
+    assert sum(a == b for a, b in pairs) == 4
+
+
+def test_same_seed_same_order_other_seed_other_order():
+    d = design()
+    a = ordering.build_trials(d, seed=1234, group=0)
+    assert a == ordering.build_trials(d, seed=1234, group=0)
+    assert [t.to_json() for t in a] != [t.to_json() for t in
+                                        ordering.build_trials(d, seed=1235, group=0)]
+    assert [ordering.Trial.from_json(t.to_json()) for t in a] == a
+
+
+def test_each_block_shows_every_pair_once_with_one_attention_check():
+    trials = ordering.build_trials(design(), seed=7, group=1)
+    assert len(trials) == 2 + 2 * 17
+    assert [t.index for t in trials] == list(range(36))
+    assert [t.kind for t in trials[:2]] == ["practice", "practice"]
+    for block in (0, 1):
+        main = [(t.left, t.right) for t in trials if t.kind == "main" and t.block_position == block]
+        assert Counter(main) == Counter(ordering.all_ordered_pairs(CONDS))
+        checks = [t for t in trials if t.kind == "attention" and t.block_position == block]
+        assert len(checks) == 1
+        c = checks[0]
+        assert c.left == c.right == "GROUND_TRUTH" and c.left_frozen != c.right_frozen
+        assert c.expected == ("right" if c.left_frozen else "left")
+    # group 1 shows block S2 first; practice uses the first presented block's stimuli
+    assert trials[2].block_label == "S2" and trials[0].block_position == 1
+    # stimuli follow the block: block 1's stimulus ids are 10..13
+    assert all(10 <= t.left_stimulus_id <= 13 for t in trials if t.block_position == 1)
+
+
+def test_attention_check_never_opens_a_block():
+    for seed in range(50):
+        trials = ordering.build_trials(design(practice=0), seed=seed, group=0)
+        assert trials[0].kind == "main" and trials[17].kind == "main"
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 6])
+def test_block_orders_are_balanced_latin_squares(n):
+    rows = ordering.block_orders(n)
+    assert len(rows) == (2 * n if n % 2 and n > 1 else n)
+    for position in range(n):  # every block equally often in every position
+        counts = Counter(row[position] for row in rows)
+        assert set(counts) == set(range(n)) and len(set(counts.values())) == 1
+    if n > 1:  # every ordered succession equally often (Williams)
+        follows = Counter((row[i], row[i + 1]) for row in rows for i in range(n - 1))
+        assert len(follows) == n * (n - 1) and len(set(follows.values())) == 1
+
+
+def test_two_blocks_alternate_like_experiment_2():
+    assert ordering.block_orders(2) == [(0, 1), (1, 0)]
+
+
+def test_session_seed_is_stable_and_distinct():
+    assert ordering.session_seed(42, 1) == ordering.session_seed(42, 1)
+    seeds = {ordering.session_seed(42, n) for n in range(1, 1001)}
+    assert len(seeds) == 1000 and all(0 <= s < 2**31 for s in seeds)

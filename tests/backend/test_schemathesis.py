@@ -1,0 +1,44 @@
+"""schemathesis against the OpenAPI schema, through the ASGI app: no server error (5xx).
+
+Bounded: a few generated cases per operation, logged in as an experimenter with a bearer
+token and with a real study in the database, so that routes get past their 401/404 checks.
+(schemathesis' pytest plugin does not load under this pytest, so the cases are drawn with
+hypothesis directly from each operation's strategy.)
+"""
+
+from __future__ import annotations
+
+import schemathesis
+from conftest import login, make_user
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+
+MAX_EXAMPLES = 3
+
+
+def test_no_server_errors(app, db, stimuli, body_for):
+    user = make_user(db)
+    with TestClient(app) as c:
+        login(c, user)
+        c.post("/api/studies", json=body_for(stimuli, slug="fuzz-study"))
+        token = c.post("/api/auth/tokens", json={"name": "fuzz"}).json()["token"]
+    schema = schemathesis.openapi.from_asgi("/api/openapi.json", app)
+    headers = {"Authorization": f"Bearer {token}"}
+    failures: list[str] = []
+    n_ops = 0
+    for result in schema.get_all_operations():
+        operation = result.ok()
+        n_ops += 1
+
+        @given(case=operation.as_strategy())
+        @settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=True, database=None,
+                  suppress_health_check=list(HealthCheck))
+        def run(case):
+            response = case.call(headers=headers)
+            if response.status_code >= 500:
+                failures.append(f"{case.method} {case.formatted_path} -> "
+                                f"{response.status_code}: {response.text[:200]}")
+
+        run()
+    assert n_ops >= 20
+    assert failures == []

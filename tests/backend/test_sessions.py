@@ -1,0 +1,158 @@
+"""The participant protocol of architecture.md, on SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+import threading
+
+from sqlalchemy import func, select
+
+from backend.sessions.models import Ballot
+
+TRIALS = 2 + 2 * (16 + 1)  # practice + blocks x (pairs + attention check)
+
+
+def start(client, study, **body):
+    return client.post(f"/api/studies/{study['slug']}/sessions", json=body or None)
+
+
+def ballot(index, choice="left", **extra):
+    return {"trial_index": index, "choice": choice, "response_ms": 2500, "plays": 1,
+            "drift": {"mean_ms": 3.5, "max_ms": 12.0, "samples": 240}, **extra}
+
+
+def test_start_session_and_first_trial(client, open_study):
+    resp = start(client, open_study)
+    assert resp.status_code == 201
+    s = resp.json()
+    assert (s["trial_count"], s["answered"], s["next_trial_index"], s["done"]) == (
+        TRIALS, 0, 0, False)
+    assert len(s["token"]) >= 40
+
+    got = client.get(f"/api/sessions/{s['token']}").json()
+    assert got["trial_count"] == TRIALS and got["next_trial_index"] == 0
+
+    trial = client.get(f"/api/sessions/{s['token']}/trials/0").json()
+    assert trial["practice"] is True
+    assert trial["question"].startswith("Which animation")
+    assert trial["playback"] == {"min_plays": 1, "max_replays": 2, "one_clock": True}
+    assert trial["left"]["fap_url"].startswith(f"/api/sessions/{s['token']}/media/")
+    assert trial["audio_url"].endswith(".wav")
+    for url in (trial["left"]["fap_url"], trial["right"]["csv_url"], trial["audio_url"]):
+        media = client.get(url)
+        assert media.status_code == 200 and len(media.content) > 0
+
+
+def test_ballots_are_idempotent_and_conflicts_refused(client, open_study, db):
+    token = start(client, open_study).json()["token"]
+    url = f"/api/sessions/{token}/ballots"
+    first = client.post(url, json=ballot(0, "left"))
+    assert first.status_code == 201 and first.json()["stored"] is True
+    again = client.post(url, json=ballot(0, "left"))
+    assert again.status_code == 200 and again.json()["stored"] is False
+    conflict = client.post(url, json=ballot(0, "right"))
+    assert conflict.status_code == 409
+    assert "already has the answer 'left'" in conflict.json()["detail"]
+    assert db.scalar(select(func.count()).select_from(Ballot)) == 1
+    stored = db.scalar(select(Ballot))
+    assert (stored.choice, stored.response_ms, stored.plays, stored.drift_max_ms) == (
+        "left", 2500, 1, 12.0)
+    assert client.get(f"/api/sessions/{token}").json()["next_trial_index"] == 1
+
+
+def test_bad_ballots_are_refused_with_a_message(client, open_study, db):
+    token = start(client, open_study).json()["token"]
+    url = f"/api/sessions/{token}/ballots"
+    missing = client.post(url, json=ballot(TRIALS))
+    assert missing.status_code == 404 and f"trial {TRIALS} does not exist" in missing.text
+    assert client.post(url, json=ballot(0, "middle")).status_code == 422
+    assert client.post(url, json=ballot(0, plays=0)).status_code == 422
+    too_many = client.post(url, json=ballot(0, plays=4))
+    assert too_many.status_code == 422 and "1 + 2 replays" in too_many.json()["detail"]
+    assert client.get(f"/api/sessions/{token}/trials/{TRIALS}").status_code == 404
+    assert db.scalar(select(func.count()).select_from(Ballot)) == 0
+
+
+def test_someone_elses_token_opens_nothing(client, open_study, stimuli):
+    mine = start(client, open_study).json()["token"]
+    forged = "x" * 43
+    assert client.get(f"/api/sessions/{forged}").status_code == 404
+    assert client.post(f"/api/sessions/{forged}/ballots", json=ballot(0)).status_code == 404
+    assert client.post(f"/api/sessions/{forged}/complete").status_code == 404
+    # a stimulus that is not in this session's trials is not served to it
+    trial = client.get(f"/api/sessions/{mine}/trials/0").json()
+    other = max(max(ids.values()) for _, ids in stimuli.segments) + 1000
+    assert client.get(f"/api/sessions/{mine}/media/{other}.fap").status_code == 404
+    assert client.get(trial["left"]["fap_url"]).status_code == 200
+
+
+def test_resume_by_external_id(client, open_study):
+    first = start(client, open_study, external_id="prolific-123")
+    assert first.status_code == 201
+    token = first.json()["token"]
+    client.post(f"/api/sessions/{token}/ballots", json=ballot(0))
+    again = start(client, open_study, external_id="prolific-123")
+    assert again.status_code == 200
+    assert again.json()["token"] == token and again.json()["resumed"] is True
+    assert again.json()["next_trial_index"] == 1
+    other = start(client, open_study, external_id="prolific-456")
+    assert other.status_code == 201 and other.json()["token"] != token
+
+
+def test_completion_needs_every_trial(client, open_study):
+    token = start(client, open_study).json()["token"]
+    early = client.post(f"/api/sessions/{token}/complete")
+    assert early.status_code == 409 and f"{TRIALS} of {TRIALS} trials" in early.json()["detail"]
+    for i in range(TRIALS):
+        assert client.post(f"/api/sessions/{token}/ballots",
+                           json=ballot(i, "left" if i % 3 else "right")).status_code == 201
+    done = client.post(f"/api/sessions/{token}/complete")
+    assert done.status_code == 200
+    assert done.json() == {"completion_code": "THANKS-42", "redirect_url": None}
+    assert client.post(f"/api/sessions/{token}/complete").json()["completion_code"] == \
+        "THANKS-42"
+    state = client.get(f"/api/sessions/{token}").json()
+    assert (state["done"], state["completed"], state["next_trial_index"]) == (True, True, None)
+
+
+def test_closed_study_refuses_sessions_and_ballots(exp_client, open_study):
+    token = start(exp_client, open_study).json()["token"]
+    assert exp_client.post(f"/api/studies/{open_study['id']}/close").status_code == 200
+    new = start(exp_client, open_study)
+    assert new.status_code == 409 and "closed" in new.json()["detail"]
+    late = exp_client.post(f"/api/sessions/{token}/ballots", json=ballot(0))
+    assert late.status_code == 409 and "no longer accepted" in late.json()["detail"]
+
+
+def test_draft_study_is_not_public(exp_client, stimuli, body_for):
+    draft = exp_client.post("/api/studies", json=body_for(stimuli, slug="draft-one")).json()
+    assert exp_client.post(f"/api/studies/{draft['slug']}/sessions").status_code == 404
+
+
+def test_racing_duplicate_ballots_store_one_row(client, open_study, db):
+    token = start(client, open_study).json()["token"]
+    url = f"/api/sessions/{token}/ballots"
+    codes: list[int] = []
+    barrier = threading.Barrier(6)
+
+    def post(choice):
+        barrier.wait()
+        codes.append(client.post(url, json=ballot(5, choice)).status_code)
+
+    threads = [threading.Thread(target=post, args=("left",)) for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(codes) == [200] * 5 + [201]
+    assert db.scalar(select(func.count()).select_from(Ballot)) == 1
+
+
+def test_participant_target_and_slot_release(exp_client, stimuli, app, body_for):
+    study = exp_client.post("/api/studies", json=body_for(
+        stimuli, participant_target=1, slug="one-seat")).json()
+    exp_client.post(f"/api/studies/{study['id']}/publish")
+    assert start(exp_client, study).status_code == 201
+    full = start(exp_client, study)
+    assert full.status_code == 409 and "all 1 participants" in full.json()["detail"]
+    app.state.settings.session_slot_timeout_s = 0.0  # the first session is now abandoned
+    assert start(exp_client, study).status_code == 201

@@ -1,0 +1,146 @@
+"""End-to-end fixtures: a real ``vispro serve`` on the demo data, and Debian's Chromium.
+
+Once per test session: ``vispro demo --data-dir TMP --json`` prepares the demo study, then
+``vispro serve --data-dir TMP --port FREE`` serves the API and the built frontend
+(frontend/dist, built by ``cd frontend && npm ci && npm run build``). The browser is the
+system Chromium driven by Playwright; nothing is downloaded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+DIST = ROOT / "frontend" / "dist" / "index.html"
+CHROMIUM = Path("/usr/bin/chromium")
+ARTIFACTS = ROOT / "test-artifacts"
+CHROMIUM_ARGS = [
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--autoplay-policy=no-user-gesture-required",
+]
+# Clips play this many times faster in the tests (the heads follow the audio clock at any
+# rate); a whole study then takes seconds instead of minutes. See docs/frontend.md.
+TEST_PLAYBACK_RATE = 8.0
+
+
+def _vispro() -> list[str]:
+    exe = Path(sys.executable).with_name("vispro")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "backend"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Server:
+    base_url: str
+    data_dir: Path
+    demo: dict
+
+    @property
+    def db_path(self) -> Path:
+        return self.data_dir / "vispro.db"
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    if not DIST.is_file():
+        pytest.fail("frontend/dist is missing: run `cd frontend && npm ci && npm run build` first")
+    data_dir = tmp_path_factory.mktemp("vispro-e2e")
+    port = _free_port()
+    env = {**os.environ, "VISPRO_ENVIRONMENT": "test"}
+    demo = subprocess.run(
+        [*_vispro(), "demo", "--data-dir", str(data_dir), "--port", str(port), "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=ROOT,
+    )
+    if demo.returncode != 0:
+        pytest.fail(f"vispro demo failed ({demo.returncode}): {demo.stderr[-2000:]}")
+    info = json.loads(demo.stdout.strip().splitlines()[-1])
+    log = (data_dir / "serve.log").open("w")
+    proc = subprocess.Popen(
+        [*_vispro(), "serve", "--data-dir", str(data_dir), "--port", str(port)],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=env,
+        cwd=ROOT,
+        start_new_session=True,
+    )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if proc.poll() is not None or time.monotonic() > deadline:
+                log.flush()
+                pytest.fail(
+                    "vispro serve did not come up:\n" + (data_dir / "serve.log").read_text()[-3000:]
+                )
+            time.sleep(0.3)
+        yield Server(base_url=base, data_dir=data_dir, demo=info)
+    finally:
+        # stop the whole process group (the API and its embedded worker)
+        try:
+            os.killpg(proc.pid, signal.SIGINT)
+            proc.wait(timeout=15)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            os.killpg(proc.pid, signal.SIGKILL)
+        log.close()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    if not CHROMIUM.exists():
+        pytest.fail("/usr/bin/chromium is missing: apt-get install -y chromium")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser, request):
+    context = browser.new_context(viewport={"width": 1100, "height": 900})
+    context.add_init_script(f"window.__vispro_test_playback_rate = {TEST_PLAYBACK_RATE};")
+    pg = context.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.errors = errors  # type: ignore[attr-defined]
+    yield pg
+    context.close()
+    assert not errors, f"JavaScript errors on the page: {errors}"
+
+
+@pytest.fixture(scope="session")
+def artifacts() -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    return ARTIFACTS

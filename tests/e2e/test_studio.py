@@ -1,0 +1,58 @@
+"""The experimenter's studio against the real server: login, study, ordering, report."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+
+pytestmark = pytest.mark.e2e
+
+
+def _login(page, server):
+    page.goto(f"{server.base_url}/studio")
+    page.wait_for_selector("#email")
+    page.fill("#email", server.demo["login"]["email"])
+    page.fill("#password", server.demo["login"]["password"])
+    page.keyboard.press("Enter")
+    page.wait_for_selector("#studies")
+
+
+def test_wrong_password_is_refused(server, page):
+    page.goto(f"{server.base_url}/studio/login")
+    page.fill("#email", server.demo["login"]["email"])
+    page.fill("#password", "not-the-password")
+    page.click("button[type=submit]")
+    assert "Wrong email or password" in page.wait_for_selector("[role=alert]").inner_text()
+
+
+def test_study_progress_ordering_and_report_show_the_ballots(server, page, artifacts):
+    _login(page, server)
+    page.click(f"a[href='/studio/studies/{server.demo['study_id']}']")
+    page.wait_for_selector("#order-table")
+    page.wait_for_selector("#progress-ballots")
+    with sqlite3.connect(server.db_path) as db:
+        (n_ballots,) = db.execute("SELECT COUNT(*) FROM ballots").fetchone()
+        (n_main,) = db.execute("SELECT COUNT(*) FROM ballots WHERE kind = 'main'").fetchone()
+    assert n_ballots > 0, "run with test_participant.py first: the report needs ballots"
+    assert page.inner_text("#progress-ballots").strip() == str(n_ballots)
+    # Table 3 for participant 1: every trial of a session, numbered from 1
+    rows = page.locator("#order-table tbody tr")
+    assert rows.count() == server.demo["trials_per_session"]
+    page.fill("#order-n", "7")
+    page.click("#order-form button")
+    page.wait_for_selector("text=Participant 7")
+    page.screenshot(path=str(artifacts / "studio-study.png"), full_page=True)
+
+    page.click("a.btn[href$='/report']")
+    page.wait_for_selector("#report-counts")
+    counts = page.inner_text("#report-counts")
+    assert counts.startswith(f"{n_ballots} ballots ({n_main} main")
+    assert page.locator(".heat").count() >= 1
+    assert page.locator("#ttests tbody tr").count() >= 1
+    assert page.locator("svg.chart").count() >= 2
+    page.screenshot(path=str(artifacts / "studio-report.png"), full_page=True)
+    with page.expect_download() as dl:
+        page.click("a[href$='report.csv?table=ballots']")
+    text = dl.value.path().read_text()
+    assert len(text.strip().splitlines()) == n_ballots + 1  # header + one row per ballot

@@ -1,0 +1,254 @@
+"""make_stimuli / write_stimuli / `vispro stimuli` on a synthetic subject with real speech."""
+
+import json
+
+import numpy as np
+import pytest
+
+from backend.cli import main
+from worker.acoustics import compute_features
+from worker.capture import write_wav
+from worker.errors import VisproError
+from worker.fap.formats import read_fap, read_fap_csv, write_fap, write_fap_csv
+from worker.prosody.conditions import CONDITIONS, HEAD_FAPS, PROSODY_FAPS
+from worker.prosody.speech import SpeechDrivenOptions
+from worker.prosody.synthetic import LIP_FAPS, arctic_speech, synthetic_subject
+from worker.stimuli import make_stimuli, write_stimuli
+
+SR = 16000
+
+
+@pytest.fixture(scope="module")
+def capture():
+    """100 s of speech, a synthetic subject whose head follows a known ARX system."""
+    audio = arctic_speech(100.0, vary_seed=3)
+    feats = compute_features(audio, SR, fps=30.0)
+    faps, model = synthetic_subject(feats, seed=0, head_noise_std=30.0)
+    return faps, feats, audio, SpeechDrivenOptions(threshold_hz=faps.meta["brow_threshold_hz"])
+
+
+def test_all_conditions_of_a_segment(capture):
+    faps, feats, audio, opts = capture
+    s = make_stimuli(faps, feats, audio, SR, segment=(40.0, 80.0), seed=4, speech=opts)
+    assert list(s.stimuli) == list(CONDITIONS)
+    assert s.segment == {
+        "start_s": 40.0,
+        "end_s": 80.0,
+        "start_frame": 1200,
+        "stop_frame": 2400,
+        "n_frames": 1200,
+    }
+    assert s.audio.shape == (40 * SR,) and s.audio.dtype == np.float32
+    np.testing.assert_array_equal(s.audio, audio[40 * SR : 80 * SR])
+    gt = faps.values[1200:2400]
+    for name, stim in s.stimuli.items():
+        assert stim.faps.n_frames == 1200 and stim.faps.name == name
+        for k in LIP_FAPS:  # lips always ground truth
+            np.testing.assert_array_equal(stim.faps.fap(k), gt[:, k - 1])
+    np.testing.assert_array_equal(s.stimuli["GROUND_TRUTH"].faps.values, gt)
+    sd = s.stimuli["SPEECH_DRIVEN"]
+    head = sd.info["head"]
+    assert head["orders"] == {"na": 4, "nb": 4, "nk": 1} and head["stable"]
+    assert 55.0 < head["train_s"] < 57.0  # 100 s - 40 s segment - 2 x 2 s guard, - lags
+    for k in HEAD_FAPS:  # the known system is recovered from audio alone
+        assert sd.metrics["channels"][f"fap{k}"]["pearson_r"] > 0.8
+    assert sd.metrics["head_cca"] > 0.9
+    assert sd.info["eyebrows"]["onsets"]  # the rule fired on this speech
+    assert sd.metrics["channels"]["fap31"]["pearson_r"] > 0.9
+    rnd = s.stimuli["RANDOM"].metrics
+    assert all(abs(rnd["channels"][f"fap{k}"]["pearson_r"]) < 0.5 for k in HEAD_FAPS)
+    assert s.stimuli["NO_PROSODY"].metrics["head_cca"] is None
+
+
+def test_random_paced_like_the_subject(capture):
+    faps, feats, audio, _ = capture
+    s = make_stimuli(
+        faps, feats, audio, SR, segment=(40, 80), conditions=["RANDOM", "GROUND_TRUTH"]
+    )
+    literal = make_stimuli(
+        faps, feats, audio, SR, segment=(40, 80), conditions=["RANDOM"], random_period_frames=100
+    )
+    for k in PROSODY_FAPS:
+        gt = s.stimuli["GROUND_TRUTH"].metrics["channels"][f"fap{k}"]["spectral_centroid_hz"]
+        rnd = s.stimuli["RANDOM"].metrics["channels"][f"fap{k}"]["spectral_centroid_hz"]
+        assert gt / 2 < rnd < 2 * gt, (k, gt, rnd)
+    assert literal.stimuli["RANDOM"].info["period_frames"]["pitch"] == 100.0
+    assert s.stimuli["RANDOM"].info["period_frames"]["pitch"] > 100.0  # a slower subject
+
+
+def test_segment_is_never_used_for_training(capture):
+    faps, feats, audio, opts = capture
+    spoiled = faps.copy()
+    for k in PROSODY_FAPS:
+        col = spoiled.fap(k).copy()
+        col[1200 - 60 : 2400 + 60] = 1e6  # the segment and its guard margins
+        spoiled.set_fap(k, col)
+    a = make_stimuli(
+        faps, feats, audio, SR, segment=(40, 80), conditions=["SPEECH_DRIVEN"], speech=opts
+    )
+    b = make_stimuli(
+        spoiled, feats, audio, SR, segment=(40, 80), conditions=["SPEECH_DRIVEN"], speech=opts
+    )
+    for k in PROSODY_FAPS:
+        np.testing.assert_allclose(
+            a.stimuli["SPEECH_DRIVEN"].faps.fap(k),
+            b.stimuli["SPEECH_DRIVEN"].faps.fap(k),
+            rtol=1e-9,
+            atol=1e-6,
+        )
+
+
+def test_variants_and_reproducibility(capture):
+    faps, feats, audio, opts = capture
+    kw = dict(segment=(10, 50), conditions=["RANDOM", "NO_PROSODY", "GROUND_TRUTH"])
+    a = make_stimuli(faps, feats, audio, SR, seed=1, normalize=True, exaggerate=2.0, **kw)
+    b = make_stimuli(faps, feats, audio, SR, seed=1, normalize=True, exaggerate=2.0, **kw)
+    np.testing.assert_array_equal(a.stimuli["RANDOM"].faps.values, b.stimuli["RANDOM"].faps.values)
+    gt = faps.values[300:1500]
+    for k in HEAD_FAPS:
+        ch = a.stimuli["RANDOM"].metrics["channels"][f"fap{k}"]
+        assert ch["std"] == pytest.approx(2.0 * gt[:, k - 1].std())
+        assert ch["mean"] == pytest.approx(2.0 * gt[:, k - 1].mean())
+    assert not a.stimuli["NO_PROSODY"].faps.fap(48).any()
+    np.testing.assert_allclose(a.stimuli["GROUND_TRUTH"].faps.fap(49), 2.0 * gt[:, 48])
+    assert a.variants == {"normalize": True, "exaggerate": 2.0, "seed": 1}
+
+
+@pytest.mark.parametrize(
+    "segment, message",
+    [
+        ((90.0, 101.0), "outside the capture"),
+        ((-1.0, 5.0), "outside the capture"),
+        ((20.0, 20.5), "at least 1 s"),
+        ((30.0, 20.0), "at least 1 s"),
+    ],
+)
+def test_bad_segments(capture, segment, message):
+    faps, feats, audio, _ = capture
+    with pytest.raises(VisproError, match=message):
+        make_stimuli(faps, feats, audio, SR, segment=segment)
+
+
+def test_capture_too_short_for_the_head_model(capture):
+    faps, feats, audio, opts = capture
+    with pytest.raises(VisproError, match="too short to train the speech-driven head model"):
+        make_stimuli(
+            faps, feats, audio, SR, segment=(10.0, 80.0), conditions=["SPEECH_DRIVEN"], speech=opts
+        )
+
+
+def test_unstable_head_fit_is_reported(capture):
+    faps, feats, audio, opts = capture
+    growing = faps.copy()
+    t = np.arange(faps.n_frames)
+    for i, k in enumerate(HEAD_FAPS):
+        growing.set_fap(k, np.exp(0.002 * t) * (1 + 0.01 * np.sin(0.1 * t + i)))
+    with pytest.raises(VisproError, match=r"unstable \(companion spectral radius"):
+        make_stimuli(
+            growing, feats, audio, SR, segment=(40, 80), conditions=["SPEECH_DRIVEN"], speech=opts
+        )
+
+
+def test_order_selection_reports_orders_and_error(capture):
+    faps, feats, audio, _ = capture
+    opts = SpeechDrivenOptions(
+        arx_orders="auto", order_grid={"na": (1, 2), "nb": (1, 2), "nk": (1,)}, n_folds=3
+    )
+    s = make_stimuli(
+        faps, feats, audio, SR, segment=(40, 80), conditions=["SPEECH_DRIVEN"], speech=opts
+    )
+    head = s.stimuli["SPEECH_DRIVEN"].info["head"]
+    assert head["order_selection"] == "cross_validation"
+    assert head["orders"] == {"na": 2, "nb": 1, "nk": 1}  # the generating system's orders
+    assert 0 < head["validation_nrmse"] < 0.5 and head["n_candidates"] == 4
+
+
+def test_write_stimuli_files_and_atomicity(capture, tmp_path):
+    faps, feats, audio, opts = capture
+    s = make_stimuli(faps, feats, audio, SR, segment=(40, 80), seed=4, speech=opts)
+    out = write_stimuli(s, tmp_path / "set")
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        [f"{c}.{e}" for c in CONDITIONS for e in ("fap", "csv")] + ["audio.wav", "metrics.json"]
+    )
+    back = read_fap(out / "SPEECH_DRIVEN.fap", expected_frames=1200, expected_fps=30.0)
+    np.testing.assert_allclose(back.fap(48), np.rint(s.stimuli["SPEECH_DRIVEN"].faps.fap(48)))
+    csv = read_fap_csv(out / "RANDOM.csv")
+    np.testing.assert_array_equal(csv.fap(49), s.stimuli["RANDOM"].faps.fap(49))
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["conditions"]) == set(CONDITIONS)
+    assert metrics["conditions"]["GROUND_TRUTH"]["metrics"]["head_cca"] == pytest.approx(1.0)
+    # a failure half-way leaves the previous set untouched and no temporary directory
+    s.stimuli["RANDOM"].faps.values[5, 47] = np.nan
+    with pytest.raises(VisproError, match="not finite"):
+        write_stimuli(s, out)
+    assert sorted(p.name for p in out.iterdir()) == names
+    assert [p.name for p in tmp_path.iterdir()] == ["set"]
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(VisproError, match="holds other files"):
+        write_stimuli(s, tmp_path / "other")
+
+
+def test_cli_from_a_fap_file(capture, tmp_path, capsys):
+    faps, _, audio, opts = capture
+    write_fap_csv(tmp_path / "gt.csv", faps)
+    write_wav(tmp_path / "speech.wav", audio, SR)
+    model = faps.copy(name="mine")
+    seg = model.values[1200:2400].copy()
+    ext = type(faps)(seg, faps.mask.copy(), 30.0, "mine")
+    write_fap(tmp_path / "mine.fap", ext)
+    rc = main(
+        [
+            "stimuli",
+            str(tmp_path / "gt.csv"),
+            "--audio",
+            str(tmp_path / "speech.wav"),
+            "--segment",
+            "40:80",
+            "--seed",
+            "2",
+            "--brow-threshold",
+            f"{opts.threshold_hz}",
+            "--fap-file",
+            f"MINE={tmp_path / 'mine.fap'}",
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "head ARX na=4 nb=4 nk=1 (fixed)" in text and "MINE" in text
+    assert (tmp_path / "out" / "MINE.fap").is_file()
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["conditions"]["MINE"]["metrics"]["head_cca"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--segment", "40-80"], "START:END"),
+        (["--segment", "95:120"], "outside the capture"),
+        (["--segment", "40:80", "--fap-file", "BAD"], "NAME=PATH"),
+        (["--segment", "40:80", "--arx-orders", "4,4"], "NA,NB,NK"),
+        (["--segment", "40:80", "--conditions", "FOO"], "unknown condition"),
+    ],
+)
+def test_cli_errors(capture, tmp_path, capsys, args, message):
+    faps, _, audio, _ = capture
+    write_fap_csv(tmp_path / "gt.csv", faps)
+    write_wav(tmp_path / "speech.wav", audio, SR)
+    rc = main(
+        [
+            "stimuli",
+            str(tmp_path / "gt.csv"),
+            "--audio",
+            str(tmp_path / "speech.wav"),
+            "--out",
+            str(tmp_path / "out"),
+            *args,
+        ]
+    )
+    assert rc == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

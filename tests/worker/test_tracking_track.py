@@ -1,0 +1,139 @@
+"""Frame-to-frame tracking on drawn captures: gaps, glare, swaps, the quality report."""
+
+import numpy as np
+import pytest
+
+from worker.errors import VisproError
+from worker.markers import MARKER_IDS, MARKER_INDEX
+from worker.tracking import label, track_frames
+from worker.tracking.artificial import draw_spots, moving_sequence, neutral_layout
+from worker.tracking.track import _Tracker, _violations
+
+SHAPE = (400, 400)
+
+
+def _layout(seed):
+    return neutral_layout(rng=np.random.default_rng(seed), centre_xy=(200.0, 200.0))
+
+
+@pytest.fixture(scope="module")
+def occluded():
+    j = MARKER_INDEX["lip_corner_left"]
+    frames, truth = moving_sequence(rng=np.random.default_rng(11), n_frames=150, shape=SHAPE,
+                                    neutral_frames=30, hidden={j: (100, 6)},
+                                    layout=_layout(11))
+    return frames, truth, j
+
+
+@pytest.mark.parametrize("method", ["fast", "thesis"])
+def test_occluded_marker_is_interpolated_and_flagged(occluded, method):
+    frames, truth, j = occluded
+    tracks = track_frames(enumerate(frames), method=method, fps=30.0)
+    assert tracks.positions.shape == (150, 17, 2) and tracks.fps == 30.0
+    expected_seen = np.ones((150, 17), bool)
+    expected_seen[100:106, j] = False
+    np.testing.assert_array_equal(tracks.seen, expected_seen)
+    # linear between the last-seen (99) and reacquired (106) positions (thesis 3.1)
+    a, b = tracks.positions[99, j], tracks.positions[106, j]
+    w = (np.arange(1, 7) / 7)[:, None]
+    np.testing.assert_allclose(tracks.positions[100:106, j], a + w * (b - a), atol=1e-9)
+    err = np.linalg.norm(tracks.positions - truth, axis=2)[tracks.seen]
+    assert np.sqrt(np.mean(err**2)) < (0.1 if method == "fast" else 0.25)
+    q = tracks.quality
+    gaps = q.markers["lip_corner_left"]
+    assert (gaps.gaps_filled, gaps.longest_gap_frames, gaps.longest_gap_s) == (1, 6, 0.2)
+    assert q.gaps_filled == 1 and q.seen_per_frame_min == 16
+    assert q.seen_per_frame_mean == pytest.approx(round(17 - 6 / 150, 4))
+    assert q.long_gaps == [] and q.swaps_detected == 0
+    d = q.to_dict()
+    assert d["frames"] == 150 and d["markers"]["lip_corner_left"]["gaps_filled"] == 1
+
+
+def test_long_gap_is_filled_and_reported():
+    j = MARKER_INDEX["cheek_right"]
+    frames, _ = moving_sequence(rng=np.random.default_rng(2), n_frames=120, shape=SHAPE,
+                                neutral_frames=30, hidden={j: (60, 40)}, layout=_layout(2))
+    q = track_frames(enumerate(frames)).quality
+    assert [(g.marker, g.start_frame, g.frames) for g in q.long_gaps] == [("cheek_right", 60, 40)]
+    assert q.markers["cheek_right"].longest_gap_s == pytest.approx(40 / 30, abs=1e-4)
+
+
+@pytest.mark.parametrize("method", ["fast", "thesis"])
+def test_glare_is_rejected(method):
+    base = _layout(4)
+    near = base[MARKER_INDEX["cheek_left"]] + [9.0, 0.0]  # the synthetic captures' closest
+    glare = [(50, 5, float(near[0]), float(near[1])), (70, 3, 30.0, 40.0)]
+    frames, truth = moving_sequence(rng=np.random.default_rng(4), n_frames=100, shape=SHAPE,
+                                    neutral_frames=30, shift_px=0.0, roll_deg=0.0,
+                                    lip_open_px=0.0, glare=glare, layout=base)
+    tracks = track_frames(enumerate(frames), method=method)
+    assert tracks.seen.all()
+    assert np.linalg.norm(tracks.positions - truth, axis=2).max() < (
+        0.15 if method == "fast" else 0.5)
+    # thesis segments every frame: 5 + 3 glare frames; fast sees the glare beside a marker
+    assert tracks.quality.spurious_rejected == (8 if method == "thesis" else 5)
+
+
+def test_glare_in_the_neutral_pose_is_not_a_marker():
+    base = _layout(6)
+    frames, truth = moving_sequence(rng=np.random.default_rng(6), n_frames=60, shape=SHAPE,
+                                    neutral_frames=40, glare=[(5, 4, 350.0, 40.0)],
+                                    layout=base)
+    tracks = track_frames(enumerate(frames))
+    assert np.linalg.norm(tracks.positions[:40] - truth[:40], axis=2).max() < 0.2
+
+
+def test_swap_is_detected_and_undone():
+    pose = _layout(1)
+    trk = _Tracker(pose, gate_px=12.0, gate_lost_px=20.0)
+    trk.check_topology()
+    assert trk.swaps_detected == 0
+    a, b = MARKER_INDEX["brow_inner_left"], MARKER_INDEX["brow_inner_right"]
+    trk.pos[[a, b]] = trk.pos[[b, a]]
+    trk.check_topology()
+    assert (trk.swaps_detected, trk.swaps_corrected) == (1, 1)
+    np.testing.assert_array_equal(trk.pos, pose)
+
+
+def test_vectorised_topology_matches_the_rules():
+    rng = np.random.default_rng(0)
+    pose = _layout(0)
+    for _ in range(50):
+        p = pose + rng.normal(0, 12, pose.shape)
+        vl, va = _violations(p)
+        names = [(r, a, b) for (a, b), bad in zip(label.LEFT_OF, vl, strict=True) if bad
+                 for r in ["left_of"]]
+        names += [("above", a, b) for (a, b), bad in zip(label.ABOVE, va, strict=True) if bad]
+        assert sorted(names) == sorted(label.topology_violations(p))
+
+
+def test_skipped_grid_index_counts_as_unseen():
+    base = _layout(8)
+    frames = [draw_spots(SHAPE, base, noise_sd=2.0, rng=np.random.default_rng(i))
+              for i in range(40)]
+    stream = [(i, f) for i, f in enumerate(frames) if i not in (35, 36)]
+    tracks = track_frames(stream)
+    assert tracks.n_frames == 40
+    assert not tracks.seen[35:37].any() and tracks.seen[[34, 37]].all()
+    assert np.abs(tracks.positions[35] - base).max() < 0.2
+
+
+def test_no_markers_and_bad_arguments():
+    dark = [(i, np.full(SHAPE, 5, np.uint8)) for i in range(10)]
+    with pytest.raises(VisproError, match="frame 0: no marker blobs found"):
+        track_frames(dark)
+    with pytest.raises(VisproError, match="no frames"):
+        track_frames([])
+    with pytest.raises(VisproError, match="unknown tracking method"):
+        track_frames(dark, method="kalman")
+
+
+def test_neutral_pose_with_a_hidden_marker_names_it():
+    base = _layout(9)
+    j = MARKER_INDEX["lip_corner_right"]
+    frames = [draw_spots(SHAPE, np.delete(base, j, axis=0)) for _ in range(30)]
+    with pytest.raises(VisproError) as err:
+        track_frames(enumerate(frames))
+    msg = str(err.value)
+    assert "frame 0" in msg and "found 16 blobs, expected 17" in msg
+    assert MARKER_IDS[j] in msg
