@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -18,6 +18,7 @@ from backend.captures.router import router as captures_router
 from backend.db import make_engine, make_sessionmaker
 from backend.errors import install_error_handlers
 from backend.jobs.router import router as jobs_router
+from backend.ratelimit import RateLimiter
 from backend.reports_api import router as reports_router
 from backend.sessions.router import router as sessions_router
 from backend.settings import Settings, get_settings
@@ -53,16 +54,11 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
     app.state.settings = settings
     app.state.engine = make_engine(settings.resolved_database_url)
     app.state.sessionmaker = make_sessionmaker(app.state.engine)
+    app.state.rate_limiter = RateLimiter(settings.redis_url,
+                                         enabled=settings.rate_limits_enabled)
     install_error_handlers(app)
 
-    @app.middleware("http")
-    async def _security_headers(request: Request, call_next):
-        response = await call_next(request)
-        for name, value in SECURITY_HEADERS.items():
-            response.headers.setdefault(name, value)
-        if request.url.path.startswith("/api/"):
-            response.headers.setdefault("Cache-Control", "no-store")
-        return response
+    app.add_middleware(SecurityHeaders)
 
     for router in (auth_router, captures_router, jobs_router, studies_router, sessions_router,
                    reports_router):
@@ -80,6 +76,32 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
 
     _mount_frontend(app, frontend_dist or FRONTEND_DIST)
     return app
+
+
+class SecurityHeaders:
+    """Pure ASGI middleware adding :data:`SECURITY_HEADERS` (cheaper than BaseHTTPMiddleware:
+    it sits on the ballot path)."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+        self.headers = [(k.lower().encode(), v.encode()) for k, v in SECURITY_HEADERS.items()]
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        is_api = scope["path"].startswith("/api/")
+
+        async def send_with_headers(message) -> None:
+            if message["type"] == "http.response.start":
+                present = {k.lower() for k, _ in message.get("headers", [])}
+                extra = [(k, v) for k, v in self.headers if k not in present]
+                if is_api and b"cache-control" not in present:
+                    extra.append((b"cache-control", b"no-store"))
+                message = {**message, "headers": [*message.get("headers", []), *extra]}
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)
 
 
 def _mount_frontend(app: FastAPI, dist: Path) -> None:

@@ -48,8 +48,8 @@ def make_engine(url: str, **kwargs) -> Engine:
 
         return engine
     kwargs.setdefault("pool_pre_ping", True)
-    kwargs.setdefault("pool_size", 10)
-    kwargs.setdefault("max_overflow", 20)
+    kwargs.setdefault("pool_size", 20)
+    kwargs.setdefault("max_overflow", 20)  # 40: as many as the threadpool's threads
     return create_engine(url, **kwargs)
 
 
@@ -64,4 +64,7 @@ def get_db(request: Request) -> Iterator[Session]:
         yield session
 
 
-SessionDep = Annotated[Session, Depends(get_db)]
+# scope="function": the session closes (and returns its connection to the pool) as soon as
+# the route function returns, not after the response is sent; under load the latter let
+# requests waiting to be finished hold every pooled connection while new ones starved.
+SessionDep = Annotated[Session, Depends(get_db, scope="function")]

@@ -50,6 +50,17 @@ class InvalidInput(DomainError):
     code = "invalid"
 
 
+class TooManyRequests(DomainError):
+    status_code = 429
+    code = "too_many_requests"
+
+
+class AccountLocked(TooManyRequests):
+    """Too many failed logins on one account: it is locked for a while."""
+
+    code = "account_locked"
+
+
 class CsrfFailed(Forbidden):
     code = "csrf_failed"
 

@@ -73,8 +73,14 @@ class MediaWriter:
     refused upload) removes the temporary file.
     """
 
-    def __init__(self, store: MediaStore, *, max_bytes: int | None = None,
-                 what: str = "the file", name: str = "upload") -> None:
+    def __init__(
+        self,
+        store: MediaStore,
+        *,
+        max_bytes: int | None = None,
+        what: str = "the file",
+        name: str = "upload",
+    ) -> None:
         self._store = store
         self._max_bytes = max_bytes
         self._what = what
@@ -201,8 +207,9 @@ class MediaStore:
             raise ValueError(f"not a SHA-256 hex digest: {sha256!r}")
         return self.root / sha256[:2] / sha256
 
-    def writer(self, *, max_bytes: int | None = None, what: str = "the file",
-               name: str = "upload") -> MediaWriter:
+    def writer(
+        self, *, max_bytes: int | None = None, what: str = "the file", name: str = "upload"
+    ) -> MediaWriter:
         return MediaWriter(self, max_bytes=max_bytes, what=what, name=name)
 
     def put_file(self, src: str | os.PathLike[str]) -> StoredBlob:

@@ -39,6 +39,7 @@ class Settings(BaseSettings):
     job_max_attempts: int = 3
     # participant sessions
     session_slot_timeout_s: float = 2 * 3600.0  # abandoned sessions release their slot
+    rate_limits_enabled: bool = True  # backend/ratelimit.py; load tests may turn them off
     cookie_secure: bool | None = None  # None: Secure when the request came over HTTPS
 
     @model_validator(mode="after")

@@ -10,13 +10,13 @@ Prints:
 - the spectral centroids of RANDOM (eq. 33 as printed, and paced like the subject) against the
   ground truth.
 
-Run: ``.venv/bin/python benchmarks/bench_prosody.py [--minutes 10] [--segment-s 40]``
+Run on one core: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_prosody.py
+[--minutes 10] [--segment-s 40]``
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import time
 
 import numpy as np
@@ -39,7 +39,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--segment-s", type=float, default=40.0, help="segment length (40)")
     parser.add_argument("--repeat", type=int, default=3, help="best of N timings (3)")
     args = parser.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
     from worker.acoustics import compute_features
     from worker.metrics import spectral_centroid_hz

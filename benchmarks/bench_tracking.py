@@ -65,22 +65,26 @@ def ensure_capture(work: Path, seconds: float):
     return out
 
 
-def time_decode(video: Path) -> tuple[int, float]:
+def time_decode(video: Path) -> tuple[int, float, float]:
+    """Frames, wall seconds and CPU seconds of decoding alone."""
     from worker.capture import iter_grid_frames
 
     t = time.perf_counter()
+    c = time.process_time()
     n = 0
     for _ in iter_grid_frames(video):
         n += 1
-    return n, time.perf_counter() - t
+    return n, time.perf_counter() - t, time.process_time() - c
 
 
 def time_pipeline(video: Path, method: str):
+    """Tracks, wall seconds and CPU seconds of the whole tracking pipeline."""
     from worker.tracking import track_video
 
     t = time.perf_counter()
+    c = time.process_time()
     tracks = track_video(video, method=method)
-    return tracks, time.perf_counter() - t
+    return tracks, time.perf_counter() - t, time.process_time() - c
 
 
 def peak_memory_mb(video: Path, method: str = "fast") -> float:
@@ -118,18 +122,19 @@ def main(argv: list[str] | None = None) -> int:
     video = cap / "video.mkv"
     print(f"capture: {video} (640x480 FFV1, {args.seconds:g} s), one core")
 
-    n, dt = time_decode(video)
-    dec_fps = n / dt
-    print(f"decode alone:           {dec_fps:8.0f} fps  ({n} frames, {dt:.2f} s)")
+    # wall-clock figures suffer when other processes share the core; CPU-time figures
+    # (this process's own seconds on its one core) are what the core can do
+    n, dt, dc = time_decode(video)
+    print(f"decode alone:        {n / dt:8.0f} fps wall, {n / dc:8.0f} fps CPU "
+          f"({n} frames)")
     for method in [m.strip() for m in args.methods.split(",") if m.strip()]:
-        tracks, t_pipe = time_pipeline(video, method)
-        fps = tracks.n_frames / t_pipe
-        track_ms = 1e3 * (t_pipe - dt) / tracks.n_frames
-        track_fps = 1e3 / track_ms if track_ms > 0 else float("inf")
-        print(f"pipeline {method:>6}:        {fps:8.0f} fps  (ratio pipeline/decode "
-              f"{fps / dec_fps:.2f}; tracking itself {track_ms:.3f} ms/frame = "
-              f"{track_fps:.0f} fps; full-frame detections "
-              f"{tracks.quality.full_frame_detections})")
+        tracks, t_pipe, c_pipe = time_pipeline(video, method)
+        k = tracks.n_frames
+        track_ms = 1e3 * (c_pipe - dc) / k
+        print(f"pipeline {method:>6}:     {k / t_pipe:8.0f} fps wall, {k / c_pipe:8.0f} fps CPU "
+              f"(pipeline/decode {dc / c_pipe:.2f}); tracking itself {track_ms:.3f} ms/frame "
+              f"CPU = {1e3 / max(track_ms, 1e-9):.0f} fps; full-frame detections "
+              f"{tracks.quality.full_frame_detections}", flush=True)
 
     mem = peak_memory_mb(video)
     print(f"peak memory, fast, {args.seconds:g} s capture: {mem:7.1f} MiB")

@@ -27,6 +27,13 @@ SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 
 def get_current_token(request: Request, session: SessionDep) -> AuthToken:
+    token = _resolve(request, session)
+    _ = token.user.role  # loaded now; then the read transaction ends (see sessions/deps.py)
+    session.commit()
+    return token
+
+
+def _resolve(request: Request, session) -> AuthToken:
     authorization = request.headers.get("authorization", "")
     scheme, _, credentials = authorization.partition(" ")
     if scheme.lower() == "bearer" and credentials.strip():

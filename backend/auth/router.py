@@ -25,6 +25,7 @@ from backend.auth.schemas import (
     UserUpdate,
 )
 from backend.db import SessionDep
+from backend.ratelimit import LOGIN, limit
 
 router = APIRouter(prefix="/api", tags=["auth"])
 
@@ -40,6 +41,7 @@ def _secure(request: Request) -> bool:
 
 @router.post("/auth/login", response_model=LoginOut)
 def login(body: LoginIn, request: Request, response: Response, session: SessionDep) -> LoginOut:
+    limit(request, LOGIN)
     user = service.authenticate(session=session, email=body.email, password=body.password)
     token, raw = service.issue_token(session=session, user=user, kind="session",
                                      lifetime=service.SESSION_LIFETIME)

@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 from backend.auth.models import ROLES, AuthToken, User
 from backend.auth.passwords import MIN_PASSWORD_LENGTH, hash_password, verify_password
 from backend.db import utcnow
-from backend.errors import Conflict, InvalidInput, NotAuthenticated, NotFound
+from backend.errors import AccountLocked, Conflict, InvalidInput, NotAuthenticated, NotFound
 
 SESSION_LIFETIME = timedelta(hours=12)  # a working day in the studio, then log in again
 # A fixed hash verified when the e-mail is unknown, so that the response time does not tell
@@ -99,13 +99,40 @@ def _refuse_last_admin(*, session: Session, user: User) -> None:
         raise Conflict("this is the last active admin; make another admin first")
 
 
+# Lockout: this many failed logins in a row lock the account for LOCKOUT; a successful
+# login resets the count. Durable (on the user row), so it holds across API processes.
+MAX_FAILED_LOGINS = 5
+LOCKOUT = timedelta(minutes=15)
+
+
+def _aware(moment: datetime) -> datetime:
+    # SQLite returns naive datetimes; everything vispro stores is UTC.
+    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
+
+
 def authenticate(*, session: Session, email: str, password: str) -> User:
     user = get_user_by_email(session=session, email=email)
     if user is None:
         verify_password(_DUMMY_HASH, password)
         raise NotAuthenticated("wrong e-mail or password")
+    now = utcnow()
+    if user.locked_until is not None and _aware(user.locked_until) > now:
+        minutes = max(1, round((_aware(user.locked_until) - now).total_seconds() / 60))
+        raise AccountLocked(
+            f"this account is locked after {MAX_FAILED_LOGINS} failed logins; "
+            f"try again in {minutes} min or ask an admin to reset the password"
+        )
     if not verify_password(user.password_hash, password) or not user.is_active:
+        user.failed_logins = (user.failed_logins or 0) + 1
+        if user.failed_logins >= MAX_FAILED_LOGINS:
+            user.locked_until = now + LOCKOUT
+            user.failed_logins = 0
+        session.commit()
         raise NotAuthenticated("wrong e-mail or password")
+    if user.failed_logins or user.locked_until is not None:
+        user.failed_logins = 0
+        user.locked_until = None
+        session.commit()
     return user
 
 

@@ -94,9 +94,14 @@ class CaptureDetail(CaptureOut):
 class StimuliRequest(BaseModel):
     conditions: list[str] = Field(
         default_factory=lambda: ["NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH"],
-        max_length=8, description="built-in conditions")
-    uploaded: list[str] = Field(default_factory=list, max_length=16,
-                                description="names of this segment's uploaded FAP conditions")
+        max_length=8,
+        description="built-in conditions",
+    )
+    uploaded: list[str] = Field(
+        default_factory=list,
+        max_length=16,
+        description="names of this segment's uploaded FAP conditions",
+    )
     normalize: bool = Field(False, description="Experiment 2: match mean and std per channel")
     exaggerate: float = Field(1.0, gt=0, le=10, description="scale of the prosody FAPs")
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seed of the RANDOM condition")

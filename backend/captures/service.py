@@ -12,7 +12,7 @@ from pathlib import Path
 
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from backend.captures.models import PROCESSED, Capture, Segment, SegmentFap, Stimulus
 from backend.captures.uploads import ReceivedFile
@@ -73,11 +73,13 @@ def check_capture_files(*, video: StagedFile, audio: StagedFile | None):
     info = probe_video(video.path, fps=GRID_FPS)
     if audio is not None:
         samples = load_audio(audio.path, sr=AUDIO_SR)
-        check_audio_duration(audio_s=samples.size / AUDIO_SR, video_s=info.duration_s,
-                             name=audio.filename)
+        check_audio_duration(
+            audio_s=samples.size / AUDIO_SR, video_s=info.duration_s, name=audio.filename
+        )
     elif not info.has_audio:
-        raise VisproError(f"{video.filename} has no audio track; upload the speech as a "
-                          "separate WAV or FLAC file")
+        raise VisproError(
+            f"{video.filename} has no audio track; upload the speech as a separate WAV or FLAC file"
+        )
     return info
 
 
@@ -88,8 +90,7 @@ def find_duplicate(session: Session, *, video_sha: str, audio_sha: str | None) -
         return None
     stmt = select(Capture).where(Capture.video_media_id == video.id)
     for capture in session.scalars(stmt).all():
-        audio = session.get(MediaObject, capture.audio_media_id) if capture.audio_media_id \
-            else None
+        audio = session.get(MediaObject, capture.audio_media_id) if capture.audio_media_id else None
         if (audio.sha256 if audio else None) == audio_sha:
             return capture
     return None
@@ -110,9 +111,18 @@ def stage_local_file(store: MediaStore, path: str | Path, *, content_type: str) 
     return StagedFile(writer, src.name, content_type)
 
 
-def ingest_capture(*, session: Session, settings: Settings, store: MediaStore, name: str,
-                   video: StagedFile, audio: StagedFile | None, owner_id: int | None,
-                   source: str = "upload", deliver: bool = True) -> tuple[Capture, bool]:
+def ingest_capture(
+    *,
+    session: Session,
+    settings: Settings,
+    store: MediaStore,
+    name: str,
+    video: StagedFile,
+    audio: StagedFile | None,
+    owner_id: int | None,
+    source: str = "upload",
+    deliver: bool = True,
+) -> tuple[Capture, bool]:
     """Check, store and register a capture, and queue its processing.
 
     Returns ``(capture, created)``; ``created`` is False when the same bytes were uploaded
@@ -133,35 +143,50 @@ def ingest_capture(*, session: Session, settings: Settings, store: MediaStore, n
             return duplicate, False
         blobs = [f.writer.commit() for f in staged]
         video_media = register(session, blobs[0], content_type=video.content_type)
-        audio_media = (register(session, blobs[1], content_type=audio.content_type)
-                       if audio is not None else None)
-        capture = Capture(name=name, source=source, video_media_id=video_media.id,
-                          audio_media_id=audio_media.id if audio_media else None,
-                          video_filename=video.filename,
-                          audio_filename=audio.filename if audio else None,
-                          width=info.width, height=info.height, n_frames=info.n_frames,
-                          fps=info.fps, duration_s=info.duration_s, codec=info.codec,
-                          created_by_id=owner_id)
+        audio_media = (
+            register(session, blobs[1], content_type=audio.content_type)
+            if audio is not None
+            else None
+        )
+        capture = Capture(
+            name=name,
+            source=source,
+            video_media_id=video_media.id,
+            audio_media_id=audio_media.id if audio_media else None,
+            video_filename=video.filename,
+            audio_filename=audio.filename if audio else None,
+            width=info.width,
+            height=info.height,
+            n_frames=info.n_frames,
+            fps=info.fps,
+            duration_s=info.duration_s,
+            codec=info.codec,
+            created_by_id=owner_id,
+        )
         session.add(capture)
         session.flush()
-        job = jobs.create_job(session=session, kind=PROCESS_CAPTURE, target_type="capture",
-                              target_id=capture.id, max_attempts=settings.job_max_attempts)
+        job = jobs.create_job(
+            session=session,
+            kind=PROCESS_CAPTURE,
+            target_type="capture",
+            target_id=capture.id,
+            max_attempts=settings.job_max_attempts,
+        )
         session.commit()
     except BaseException:
         session.rollback()
         for f in staged:
             f.writer.abort()
-        discard_new_blobs(_factory(session), store, blobs)
+        discard_new_blobs(session_factory_of(session), store, blobs)
         raise
     if deliver:
         jobs.deliver(settings=settings, job_ids=[job.id])
     return capture, True
 
 
-def _factory(session: Session):
-    from sqlalchemy.orm import sessionmaker
-
-    return sessionmaker(bind=session.get_bind())
+def session_factory_of(session: Session) -> sessionmaker[Session]:
+    """A factory of fresh sessions on ``session``'s database (jobs open their own)."""
+    return sessionmaker(bind=session.get_bind(), expire_on_commit=False)
 
 
 def check_name(name: str, *, what: str = "name", max_len: int = 200) -> str:
@@ -186,12 +211,14 @@ def list_captures(*, session: Session, processed_only: bool) -> list[Capture]:
 def get_capture(*, session: Session, capture_id: int, processed_only: bool = False) -> Capture:
     capture = session.get(Capture, capture_id)
     if capture is None or (processed_only and capture.status != PROCESSED):
-        raise NotFound(f"capture {capture_id} does not exist"
-                       + (" or is not processed yet" if processed_only else ""))
+        raise NotFound(
+            f"capture {capture_id} does not exist"
+            + (" or is not processed yet" if processed_only else "")
+        )
     return capture
 
 
-def get_segment(*, session: Session, segment_id: int, processed_only: bool = False) -> Segment:
+def get_segment(*, session: Session, segment_id: int) -> Segment:
     segment = session.get(Segment, segment_id)
     if segment is None:
         raise NotFound(f"segment {segment_id} does not exist")
@@ -215,8 +242,9 @@ def media_path(*, session: Session, store: MediaStore, media_id: int | None) -> 
     return path
 
 
-def capture_file(*, session: Session, store: MediaStore, capture: Capture,
-                 kind: str) -> tuple[Path, str, str]:
+def capture_file(
+    *, session: Session, store: MediaStore, capture: Capture, kind: str
+) -> tuple[Path, str, str]:
     """(path, content type, download name) of a capture's upload or artifact ``kind``."""
     from backend.jobs.tasks import ARTIFACT_FILES
 
@@ -230,8 +258,9 @@ def capture_file(*, session: Session, store: MediaStore, capture: Capture,
             raise NotFound(f"capture {capture.id} has no {kind} (is it processed?)")
         media_id, filename = art.media_id, f"capture{capture.id}-{ARTIFACT_FILES[kind][0]}"
     else:
-        raise NotFound(f"no capture file {kind!r}; use video, audio or one of "
-                       f"{', '.join(ARTIFACT_FILES)}")
+        raise NotFound(
+            f"no capture file {kind!r}; use video, audio or one of {', '.join(ARTIFACT_FILES)}"
+        )
     path = media_path(session=session, store=store, media_id=media_id)
     return path, session.get(MediaObject, media_id).content_type, filename
 
@@ -254,8 +283,15 @@ def _media_ids_of_segment(segment: Segment) -> set[int]:
     return ids
 
 
-def _delete_rows(*, session: Session, store: MediaStore, row, media_ids: set[int],
-                 job_targets: list[tuple[str, list[int]]], what: str) -> None:
+def _delete_rows(
+    *,
+    session: Session,
+    store: MediaStore,
+    row,
+    media_ids: set[int],
+    job_targets: list[tuple[str, list[int]]],
+    what: str,
+) -> None:
     try:
         for target_type, ids in job_targets:
             jobs.delete_jobs_for(session=session, target_type=target_type, target_ids=ids)
@@ -274,43 +310,67 @@ def delete_capture(*, session: Session, store: MediaStore, capture_id: int) -> N
     """Delete a capture, its segments, stimuli and jobs; files nothing else uses go too."""
     capture = get_capture(session=session, capture_id=capture_id)
     segment_ids = [s.id for s in capture.segments]
-    _delete_rows(session=session, store=store, row=capture,
-                 media_ids=_media_ids_of_capture(capture),
-                 job_targets=[("capture", [capture.id]), ("segment", segment_ids)],
-                 what=f"capture {capture_id}")
+    _delete_rows(
+        session=session,
+        store=store,
+        row=capture,
+        media_ids=_media_ids_of_capture(capture),
+        job_targets=[("capture", [capture.id]), ("segment", segment_ids)],
+        what=f"capture {capture_id}",
+    )
 
 
 def delete_segment(*, session: Session, store: MediaStore, segment_id: int) -> None:
     segment = get_segment(session=session, segment_id=segment_id)
-    _delete_rows(session=session, store=store, row=segment,
-                 media_ids=_media_ids_of_segment(segment),
-                 job_targets=[("segment", [segment.id])], what=f"segment {segment_id}")
+    _delete_rows(
+        session=session,
+        store=store,
+        row=segment,
+        media_ids=_media_ids_of_segment(segment),
+        job_targets=[("segment", [segment.id])],
+        what=f"segment {segment_id}",
+    )
 
 
 # -- segments, stimuli, uploaded FAPs -------------------------------------------------------
 
 
-def create_segment(*, session: Session, capture_id: int, start_s: float, end_s: float,
-                   label: str) -> Segment:
+def create_segment(
+    *, session: Session, capture_id: int, start_s: float, end_s: float, label: str
+) -> Segment:
     """A segment of a processed capture, validated against its duration (>= 1 s)."""
     from worker.stimuli import segment_frames
 
     capture = get_capture(session=session, capture_id=capture_id)
     if capture.status != PROCESSED:
-        raise Conflict(f"capture {capture_id} is {capture.status}; segments need a processed "
-                       "capture")
+        raise Conflict(
+            f"capture {capture_id} is {capture.status}; segments need a processed capture"
+        )
     start, stop = segment_frames((start_s, end_s), n_frames=capture.n_frames, fps=capture.fps)
-    segment = Segment(capture_id=capture.id, label=check_name(label, what="label"),
-                      start_s=float(start_s), end_s=float(end_s), start_frame=start,
-                      n_frames=stop - start)
+    segment = Segment(
+        capture_id=capture.id,
+        label=check_name(label, what="label"),
+        start_s=float(start_s),
+        end_s=float(end_s),
+        start_frame=start,
+        n_frames=stop - start,
+    )
     session.add(segment)
     session.commit()
     return segment
 
 
-def request_stimuli(*, session: Session, settings: Settings, segment_id: int,
-                    conditions: list[str], uploaded: list[str], normalize: bool,
-                    exaggerate: float, seed: int):
+def request_stimuli(
+    *,
+    session: Session,
+    settings: Settings,
+    segment_id: int,
+    conditions: list[str],
+    uploaded: list[str],
+    normalize: bool,
+    exaggerate: float,
+    seed: int,
+):
     """Queue a ``stimuli`` job for segment x conditions x one variant; returns the job."""
     from worker.prosody.conditions import check_condition_names
     from worker.prosody.normalize import check_exaggeration
@@ -321,18 +381,32 @@ def request_stimuli(*, session: Session, settings: Settings, segment_id: int,
     known = {u.name for u in segment.fap_uploads}
     for name in uploaded:
         if name not in known:
-            raise InvalidInput(f"segment {segment_id} has no uploaded FAP condition {name!r}"
-                               + (f"; it has {', '.join(sorted(known))}" if known else ""))
+            raise InvalidInput(
+                f"segment {segment_id} has no uploaded FAP condition {name!r}"
+                + (f"; it has {', '.join(sorted(known))}" if known else "")
+            )
     if not names and not uploaded:
         raise InvalidInput("choose at least one condition")
-    params = {"conditions": names, "uploaded": sorted(set(uploaded)),
-              "normalize": bool(normalize), "exaggerate": factor, "seed": int(seed)}
-    return jobs.submit(session=session, settings=settings, kind=STIMULI, target_type="segment",
-                       target_id=segment.id, params=params)
+    params = {
+        "conditions": names,
+        "uploaded": sorted(set(uploaded)),
+        "normalize": bool(normalize),
+        "exaggerate": factor,
+        "seed": int(seed),
+    }
+    return jobs.submit(
+        session=session,
+        settings=settings,
+        kind=STIMULI,
+        target_type="segment",
+        target_id=segment.id,
+        params=params,
+    )
 
 
-def add_fap_upload(*, session: Session, store: MediaStore, segment_id: int, name: str,
-                   staged: StagedFile) -> SegmentFap:
+def add_fap_upload(
+    *, session: Session, store: MediaStore, segment_id: int, name: str, staged: StagedFile
+) -> SegmentFap:
     """Validate an uploaded FAP file against the segment (frames, rate) and keep it."""
     from worker.fap.formats import read_fap_any
     from worker.prosody.conditions import CONDITIONS, check_stimulus_name
@@ -343,8 +417,9 @@ def add_fap_upload(*, session: Session, store: MediaStore, segment_id: int, name
         name = check_stimulus_name(name)
         if name.upper() in CONDITIONS:
             raise InvalidInput(f"{name!r} is a built-in condition; name the upload otherwise")
-        if session.scalar(select(SegmentFap).where(SegmentFap.segment_id == segment.id,
-                                                   SegmentFap.name == name)):
+        if session.scalar(
+            select(SegmentFap).where(SegmentFap.segment_id == segment.id, SegmentFap.name == name)
+        ):
             raise Conflict(f"segment {segment_id} already has an uploaded condition {name!r}")
         suffix = Path(staged.filename).suffix.lower()
         if suffix not in (".fap", ".csv"):
@@ -353,26 +428,37 @@ def add_fap_upload(*, session: Session, store: MediaStore, segment_id: int, name
         stream = read_fap_any(staged.path, expected_frames=segment.n_frames, expected_fps=fps)
         blob = staged.writer.commit()
         blobs.append(blob)
-        media = register(session, blob, content_type="text/csv" if suffix == ".csv"
-                         else "text/plain")
-        upload = SegmentFap(segment_id=segment.id, name=name, media_id=media.id,
-                            filename=staged.filename, n_frames=stream.n_frames, fps=stream.fps)
+        media = register(
+            session, blob, content_type="text/csv" if suffix == ".csv" else "text/plain"
+        )
+        upload = SegmentFap(
+            segment_id=segment.id,
+            name=name,
+            media_id=media.id,
+            filename=staged.filename,
+            n_frames=stream.n_frames,
+            fps=stream.fps,
+        )
         session.add(upload)
         session.commit()
     except BaseException:
         session.rollback()
         staged.writer.abort()
-        discard_new_blobs(_factory(session), store, blobs)
+        discard_new_blobs(session_factory_of(session), store, blobs)
         raise
     return upload
 
 
-STIMULUS_FILES = {"faps.fap": ("fap_media_id", "fap"), "faps.csv": ("csv_media_id", "csv"),
-                  "audio.wav": ("audio_media_id", "wav")}
+STIMULUS_FILES = {
+    "faps.fap": ("fap_media_id", "fap"),
+    "faps.csv": ("csv_media_id", "csv"),
+    "audio.wav": ("audio_media_id", "wav"),
+}
 
 
-def stimulus_file(*, session: Session, store: MediaStore, stimulus: Stimulus,
-                  file: str) -> tuple[Path, str, str]:
+def stimulus_file(
+    *, session: Session, store: MediaStore, stimulus: Stimulus, file: str
+) -> tuple[Path, str, str]:
     """(path, content type, download name) of a stimulus's ``faps.fap``, ``faps.csv`` or
     ``audio.wav``."""
     if file not in STIMULUS_FILES:
@@ -389,8 +475,16 @@ def stimulus_faps_json(*, session: Session, store: MediaStore, stimulus: Stimulu
     from worker.fap.formats import read_fap
 
     stream = read_fap(media_path(session=session, store=store, media_id=stimulus.fap_media_id))
-    faps = {str(k + 1): [round(float(v), 3) for v in stream.values[:, k]]
-            for k in range(stream.values.shape[1]) if stream.mask[k]}
-    return {"stimulus_id": stimulus.id, "condition": stimulus.condition,
-            "variant": stimulus.variant, "fps": stream.fps, "n_frames": stream.n_frames,
-            "faps": faps}
+    faps = {
+        str(k + 1): [round(float(v), 3) for v in stream.values[:, k]]
+        for k in range(stream.values.shape[1])
+        if stream.mask[k]
+    }
+    return {
+        "stimulus_id": stimulus.id,
+        "condition": stimulus.condition,
+        "variant": stimulus.variant,
+        "fps": stream.fps,
+        "n_frames": stream.n_frames,
+        "faps": faps,
+    }

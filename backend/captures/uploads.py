@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from python_multipart.exceptions import FormParserError
 from python_multipart.multipart import MultipartParser, parse_options_header
 from starlette.requests import ClientDisconnect, Request
 
@@ -22,8 +23,12 @@ MULTIPART_OVERHEAD_BYTES = 64 * 1024  # boundaries, headers and text fields beyo
 MAX_TEXT_FIELD_BYTES = 4096
 SNIFF_BYTES = 12  # every signature below is decided by the first 12 bytes
 
-VIDEO_TYPES = {"matroska": "video/x-matroska", "avi": "video/x-msvideo", "mp4": "video/mp4",
-               "mov": "video/quicktime"}
+VIDEO_TYPES = {
+    "matroska": "video/x-matroska",
+    "avi": "video/x-msvideo",
+    "mp4": "video/mp4",
+    "mov": "video/quicktime",
+}
 AUDIO_TYPES = {"wav": "audio/wav", "flac": "audio/flac"}
 ACCEPTED_VIDEO = "Matroska/WebM (.mkv, .webm), AVI, MP4 or QuickTime (.mov)"
 ACCEPTED_AUDIO = "WAV or FLAC"
@@ -86,8 +91,14 @@ class ReceivedForm:
 class _FormReceiver:
     """The parser's callbacks: route each part to a writer or a text buffer."""
 
-    def __init__(self, *, store: MediaStore, max_bytes: int, files: dict[str, FileRule],
-                 text_fields: set[str]) -> None:
+    def __init__(
+        self,
+        *,
+        store: MediaStore,
+        max_bytes: int,
+        files: dict[str, FileRule],
+        text_fields: set[str],
+    ) -> None:
         self.store = store
         self.max_bytes = max_bytes
         self.rules = files
@@ -134,8 +145,7 @@ class _FormReceiver:
                 raise InvalidInput(f"the field {name!r} was sent twice; send one file")
             client_name = filename.decode("utf-8", "replace") if filename else name
             rule = self.rules[name]
-            writer = self.store.writer(what=f"the {rule.label} {client_name!r}",
-                                       name=client_name)
+            writer = self.store.writer(what=f"the {rule.label} {client_name!r}", name=client_name)
             self._file = self.form.files[name] = ReceivedFile(name, client_name, writer)
         elif name in self.text_fields:
             self._text = (name, bytearray())
@@ -150,15 +160,17 @@ class _FormReceiver:
             if self.file_bytes > self.max_bytes:
                 raise UploadTooLarge(
                     f"the upload is larger than the limit of {self.max_bytes} bytes "
-                    f"(VISPRO_MAX_UPLOAD_BYTES); nothing was stored")
+                    f"(VISPRO_MAX_UPLOAD_BYTES); nothing was stored"
+                )
             self._file.writer.write(chunk)
             if self._file.kind is None and len(self._file.writer.head) >= SNIFF_BYTES:
                 self._check_type(self._file)
         elif self._text is not None:
             self._text[1].extend(chunk)
             if len(self._text[1]) > MAX_TEXT_FIELD_BYTES:
-                raise InvalidInput(f"the field {self._text[0]!r} is longer than "
-                                   f"{MAX_TEXT_FIELD_BYTES} bytes")
+                raise InvalidInput(
+                    f"the field {self._text[0]!r} is longer than {MAX_TEXT_FIELD_BYTES} bytes"
+                )
 
     def _check_type(self, received: ReceivedFile) -> None:
         rule = self.rules[received.field]
@@ -169,7 +181,8 @@ class _FormReceiver:
         if kind not in rule.types:
             raise UnsupportedMediaType(
                 f"the {rule.label} {received.filename!r} is not a type vispro reads (its "
-                f"first bytes match no known container); accepted: {rule.accepted}")
+                f"first bytes match no known container); accepted: {rule.accepted}"
+            )
         received.kind, received.content_type = kind, rule.types[kind]
 
     def _part_end(self) -> None:
@@ -193,8 +206,14 @@ class _FormReceiver:
         self.complete = True
 
 
-async def receive_form(request: Request, *, store: MediaStore, max_bytes: int,
-                       files: dict[str, FileRule], text_fields: set[str]) -> ReceivedForm:
+async def receive_form(
+    request: Request,
+    *,
+    store: MediaStore,
+    max_bytes: int,
+    files: dict[str, FileRule],
+    text_fields: set[str],
+) -> ReceivedForm:
     """Parse a multipart/form-data body as it streams in.
 
     Returns
@@ -213,12 +232,16 @@ async def receive_form(request: Request, *, store: MediaStore, max_bytes: int,
     if ctype != b"multipart/form-data" or not boundary:
         raise UnsupportedMediaType("send the upload as multipart/form-data")
     declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and (
-            int(declared) > max_bytes + MULTIPART_OVERHEAD_BYTES):
-        raise UploadTooLarge(f"the upload ({declared} bytes) is larger than the limit of "
-                             f"{max_bytes} bytes (VISPRO_MAX_UPLOAD_BYTES); nothing was stored")
-    receiver = _FormReceiver(store=store, max_bytes=max_bytes, files=files,
-                             text_fields=text_fields)
+    if (
+        declared is not None
+        and declared.isdigit()
+        and (int(declared) > max_bytes + MULTIPART_OVERHEAD_BYTES)
+    ):
+        raise UploadTooLarge(
+            f"the upload ({declared} bytes) is larger than the limit of "
+            f"{max_bytes} bytes (VISPRO_MAX_UPLOAD_BYTES); nothing was stored"
+        )
+    receiver = _FormReceiver(store=store, max_bytes=max_bytes, files=files, text_fields=text_fields)
     parser = MultipartParser(boundary, receiver.callbacks())
     received = 0
     try:
@@ -226,13 +249,21 @@ async def receive_form(request: Request, *, store: MediaStore, max_bytes: int,
             async for chunk in request.stream():
                 received += len(chunk)
                 parser.write(chunk)
+            parser.finalize()
         except ClientDisconnect:
-            raise InvalidInput(f"the upload was cut off after {received} bytes; nothing was "
-                               "stored") from None
-        parser.finalize()
+            raise InvalidInput(
+                f"the upload was cut off after {received} bytes; nothing was stored"
+            ) from None
+        except FormParserError as exc:
+            raise InvalidInput(
+                f"the multipart body is malformed after {received} bytes ({exc}); "
+                "nothing was stored"
+            ) from None
         if not receiver.complete:
-            raise InvalidInput(f"the upload ended after {received} bytes, before the end of "
-                               "the form (truncated); nothing was stored")
+            raise InvalidInput(
+                f"the upload ended after {received} bytes, before the end of "
+                "the form (truncated); nothing was stored"
+            )
         for name, rule in files.items():
             if rule.required and name not in receiver.form.files:
                 raise InvalidInput(f"the form lacks the file field {name!r} ({rule.label})")

@@ -25,29 +25,48 @@ def capture_detail(session: Session, capture: Capture) -> CaptureDetail:
     for kind, media_id in sources:
         media = session.get(MediaObject, media_id) if media_id is not None else None
         if media is not None:
-            files.append(FileOut(kind=kind, sha256=media.sha256, size_bytes=media.size_bytes,
-                                 url=f"/api/captures/{capture.id}/files/{kind}"))
+            files.append(
+                FileOut(
+                    kind=kind,
+                    sha256=media.sha256,
+                    size_bytes=media.size_bytes,
+                    url=f"/api/captures/{capture.id}/files/{kind}",
+                )
+            )
     base = CaptureDetail.model_validate(capture, from_attributes=True).model_dump(
-        exclude={"files", "segments", "jobs"})
+        exclude={"files", "segments", "jobs"}
+    )
     return CaptureDetail(
-        **base, files=files,
+        **base,
+        files=files,
         segments=[SegmentOut.model_validate(s) for s in capture.segments],
-        jobs=[JobOut.model_validate(j) for j in jobs.jobs_for(
-            session=session, target_type="capture", target_id=capture.id)])
+        jobs=[
+            JobOut.model_validate(j)
+            for j in jobs.jobs_for(session=session, target_type="capture", target_id=capture.id)
+        ],
+    )
 
 
 def stimulus_out(stimulus: Stimulus) -> StimulusOut:
     base = f"/api/stimuli/{stimulus.id}"
     out = StimulusOut.model_validate(stimulus)
-    out.urls = {"faps_json": f"{base}/faps.json", "fap": f"{base}/faps.fap",
-                "csv": f"{base}/faps.csv", "audio": f"{base}/audio.wav"}
+    out.urls = {
+        "faps_json": f"{base}/faps.json",
+        "fap": f"{base}/faps.fap",
+        "csv": f"{base}/faps.csv",
+        "audio": f"{base}/audio.wav",
+    }
     return out
 
 
 def segment_detail(session: Session, segment: Segment) -> SegmentDetail:
     base = SegmentOut.model_validate(segment).model_dump()
     return SegmentDetail(
-        **base, stimuli=[stimulus_out(s) for s in segment.stimuli],
+        **base,
+        stimuli=[stimulus_out(s) for s in segment.stimuli],
         fap_uploads=[FapUploadOut.model_validate(u) for u in segment.fap_uploads],
-        jobs=[JobOut.model_validate(j) for j in jobs.jobs_for(
-            session=session, target_type="segment", target_id=segment.id)])
+        jobs=[
+            JobOut.model_validate(j)
+            for j in jobs.jobs_for(session=session, target_type="segment", target_id=segment.id)
+        ],
+    )

@@ -98,6 +98,9 @@ class JobContext:
         self.store = wctx.store
         self.sessionmaker = wctx.sessionmaker
         self.lost = threading.Event()
+        # Set once the job's final transaction begins: the heartbeat stops writing, so it
+        # neither contends with that transaction nor mistakes the finished job for a lost one.
+        self.finishing = threading.Event()
         self.committed = False
         self.blobs: list[StoredBlob] = []
         self._after_commit: list[Callable[[], None]] = []
@@ -147,6 +150,7 @@ class JobContext:
         JobLost
             The claim was taken over; nothing was written.
         """
+        self.finishing.set()
         now = utcnow()
         with self.sessionmaker() as session, session.begin():
             # The compare-and-set also locks the job row (PostgreSQL) or the database
@@ -199,6 +203,8 @@ class Heartbeat(threading.Thread):
         tick = min(PROGRESS_FLUSH_S, self.interval_s)
         last_beat = time.monotonic()
         while not self._stop_event.wait(tick):
+            if self.jc.finishing.is_set():
+                return
             (done, total), dirty = self.jc.take_progress()
             if not dirty and time.monotonic() - last_beat < self.interval_s:
                 continue
@@ -220,7 +226,7 @@ class Heartbeat(threading.Thread):
                 log.warning("heartbeat of job %s failed; retrying", self.jc.job_id, exc_info=True)
                 continue
             last_beat = time.monotonic()
-            if n != 1:
+            if n != 1 and not self.jc.finishing.is_set():
                 log.warning("job %s: claim lost, stopping it", self.jc.job_id)
                 self.jc.lost.set()
                 return
@@ -264,6 +270,7 @@ def claim(wctx: WorkerContext, job_id: int) -> tuple[Job, str] | None:
 
 def _finish_failed(jc: JobContext, spec: JobKind | None, message: str, *, permanent: bool) -> str:
     """Retry with backoff, or mark failed for good; returns the outcome."""
+    jc.finishing.set()
     now = utcnow()
     retry = not permanent and jc.attempt < jc.max_attempts
     with jc.sessionmaker() as session, session.begin():
@@ -293,6 +300,7 @@ def _finish_failed(jc: JobContext, spec: JobKind | None, message: str, *, perman
 
 def _release(jc: JobContext) -> None:
     """Hand an unfinished job back (the worker stops); the attempt does not count."""
+    jc.finishing.set()
     with jc.sessionmaker() as session, session.begin():
         session.execute(
             update(Job)
@@ -405,7 +413,7 @@ def _make_consumer(queue: JobQueue, *, concurrency: int):
         periodic=False,
         worker_type="thread",
         initial_delay=0.05,
-        max_delay=1.0,
+        max_delay=0.25,  # idle polling of SqliteHuey: 4 Hz per thread
         check_worker_health=True,
     )
 

@@ -12,9 +12,11 @@ from datetime import UTC, datetime
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from backend.db import utcnow
 from backend.errors import InvalidInput, NotFound
 from backend.jobs.models import QUEUED, RUNNING, Job
 from backend.jobs.queue import get_queue
+from backend.jobs.registry import get_kind
 from backend.settings import Settings
 
 
@@ -39,9 +41,6 @@ def create_job(
     ``enqueued_at`` is set now, so if the process dies between the commit and the delivery
     the sweep sees a queued job that was never delivered and delivers it.
     """
-    from backend.db import utcnow
-    from backend.jobs.registry import get_kind
-
     spec = get_kind(kind)
     if spec is None:
         raise InvalidInput(f"unknown job kind {kind!r}")
@@ -163,8 +162,6 @@ def delete_jobs_for(*, session: Session, target_type: str, target_ids: Iterable[
 
 def retry_failed(*, session: Session, settings: Settings, job_id: int) -> Job:
     """Put a failed job back in the queue with a fresh set of attempts (an admin's retry)."""
-    from backend.db import utcnow
-
     job = get_job(session=session, job_id=job_id)
     if job.status != "failed":
         raise InvalidInput(f"job {job_id} is {job.status}; only a failed job can be retried")

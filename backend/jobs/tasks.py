@@ -116,8 +116,11 @@ def capture_inputs(session: Session, store: MediaStore, capture_id: int):
     if capture is None:
         raise VisproError(f"capture {capture_id} no longer exists")
     video = store.path_for(_sha(session, capture.video_media_id))
-    audio = (store.path_for(_sha(session, capture.audio_media_id))
-             if capture.audio_media_id is not None else None)
+    audio = (
+        store.path_for(_sha(session, capture.audio_media_id))
+        if capture.audio_media_id is not None
+        else None
+    )
     return capture, video, audio
 
 
@@ -127,8 +130,13 @@ def _sha(session: Session, media_id: int) -> str:
     return session.get(MediaObject, media_id).sha256
 
 
-@job_kind(PROCESS_CAPTURE, target_type="capture", backoff_s=5.0,
-          on_failure=_capture_failed, on_start=_capture_started)
+@job_kind(
+    PROCESS_CAPTURE,
+    target_type="capture",
+    backoff_s=5.0,
+    on_failure=_capture_failed,
+    on_start=_capture_started,
+)
 def run_process_capture(jc) -> None:
     """Tracking + FAP + acoustics of a whole capture; progress = frames tracked."""
     from worker.acoustics import compute_features
@@ -141,12 +149,12 @@ def run_process_capture(jc) -> None:
         capture, video, audio = capture_inputs(session, jc.store, jc.target_id)
         fps = float(capture.fps)
     jc.progress(0, capture.n_frames)
-    result = process_capture(video, audio, method=jc.params.get("method", "fast"), fps=fps,
-                             progress=jc.progress)
+    result = process_capture(
+        video, audio, method=jc.params.get("method", "fast"), fps=fps, progress=jc.progress
+    )
     jc.check()
-    features = compute_features(result.audio, result.sr, n_frames=result.faps.n_frames,
-                                fps=fps)
-    quality = jsonable(result.quality)
+    features = compute_features(result.audio, result.sr, n_frames=result.faps.n_frames, fps=fps)
+    quality = _without_paths(jsonable(result.quality))
     jc.store.tmp_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=jc.store.tmp_dir, prefix="job-") as tmp:
         out = Path(tmp)
@@ -162,8 +170,12 @@ def run_process_capture(jc) -> None:
         capture = session.get(Capture, jc.target_id)
         if capture is None:
             raise VisproError(f"capture {jc.target_id} was deleted while it was processed")
-        existing = {a.kind: a for a in session.scalars(select(CaptureArtifact).where(
-            CaptureArtifact.capture_id == capture.id)).all()}
+        existing = {
+            a.kind: a
+            for a in session.scalars(
+                select(CaptureArtifact).where(CaptureArtifact.capture_id == capture.id)
+            ).all()
+        }
         replaced: list[int] = []
         ids = {}
         for kind, blob in blobs.items():
@@ -184,6 +196,15 @@ def run_process_capture(jc) -> None:
     jc.commit(write)
 
 
+def _without_paths(quality: dict) -> dict:
+    """The quality report minus the media store's file paths (internal; shown to users)."""
+    for section, key in (("video", "path"), ("audio", "source"), ("audio", "path")):
+        part = quality.get(section)
+        if isinstance(part, dict):
+            part.pop(key, None)
+    return quality
+
+
 def _remove_after_commit(jc, shas: list[str]) -> None:
     for sha in shas:
         jc.after_commit(lambda sha=sha: jc.store.remove(sha))
@@ -201,8 +222,11 @@ def variant_key(*, normalize: bool, exaggerate: float) -> str:
 
 
 def _artifact_path(session: Session, store: MediaStore, capture_id: int, kind: str) -> Path:
-    art = session.scalar(select(CaptureArtifact).where(CaptureArtifact.capture_id == capture_id,
-                                                       CaptureArtifact.kind == kind))
+    art = session.scalar(
+        select(CaptureArtifact).where(
+            CaptureArtifact.capture_id == capture_id, CaptureArtifact.kind == kind
+        )
+    )
     if art is None:
         raise VisproError(f"capture {capture_id} has no {kind} yet: process the capture first")
     return store.path_for(art.media.sha256)
@@ -238,8 +262,9 @@ def run_stimuli(jc) -> None:
             for name in uploaded:
                 upload = uploads.get(name)
                 if upload is None:
-                    raise VisproError(f"segment {jc.target_id} has no uploaded FAP file named "
-                                      f"{name!r}")
+                    raise VisproError(
+                        f"segment {jc.target_id} has no uploaded FAP file named {name!r}"
+                    )
                 # The readers choose the format by extension; the store keeps none.
                 link = out / f"upload-{name}{Path(upload.filename).suffix.lower() or '.fap'}"
                 link.symlink_to(jc.store.path_for(_sha(session, upload.media_id)))
@@ -247,42 +272,74 @@ def run_stimuli(jc) -> None:
         faps = read_fap(faps_path)
         features = load_features(features_path)
         audio = load_audio(audio_path, sr=AUDIO_SR)
-        ext_streams = {name: read_fap_any(path, expected_frames=None, expected_fps=fps)
-                       for name, path in external.items()}
+        ext_streams = {
+            name: read_fap_any(path, expected_frames=None, expected_fps=fps)
+            for name, path in external.items()
+        }
         jc.progress(1, 3)
-        stimulus_set = make_stimuli(faps, features, audio, AUDIO_SR, segment=(start_s, end_s),
-                                    conditions=builtin, normalize=normalize,
-                                    exaggerate=exaggerate, seed=seed, external=ext_streams)
+        # make_stimuli wants at least one built-in condition; an uploads-only request
+        # computes the ground truth beside them and keeps only what was asked for.
+        stimulus_set = make_stimuli(
+            faps,
+            features,
+            audio,
+            AUDIO_SR,
+            segment=(start_s, end_s),
+            conditions=builtin or ["GROUND_TRUTH"],
+            normalize=normalize,
+            exaggerate=exaggerate,
+            seed=seed,
+            external=ext_streams,
+        )
+        wanted = [*builtin, *ext_streams]
+        stimulus_set.stimuli = {k: v for k, v in stimulus_set.stimuli.items() if k in wanted}
         jc.progress(2, 3)
         written = write_stimuli(stimulus_set, out / "set")
         audio_blob = jc.put_file(written / "audio.wav")
-        files = {name: (jc.put_file(written / f"{name}.fap"),
-                        jc.put_file(written / f"{name}.csv"))
-                 for name in stimulus_set.stimuli}
-    metrics = jsonable({name: {"metrics": s.metrics, "info": s.info}
-                        for name, s in stimulus_set.stimuli.items()})
+        files = {
+            name: (jc.put_file(written / f"{name}.fap"), jc.put_file(written / f"{name}.csv"))
+            for name in stimulus_set.stimuli
+        }
+    metrics = jsonable(
+        {name: {"metrics": s.metrics, "info": s.info} for name, s in stimulus_set.stimuli.items()}
+    )
 
     def write(session: Session) -> dict:
         if session.get(Segment, jc.target_id) is None:
             raise VisproError(f"segment {jc.target_id} was deleted while its stimuli were made")
         audio_media = register(session, audio_blob, content_type="audio/wav")
-        existing = {(s.condition, s.variant): s for s in session.scalars(select(Stimulus).where(
-            Stimulus.segment_id == jc.target_id, Stimulus.variant == variant)).all()}
+        existing = {
+            (s.condition, s.variant): s
+            for s in session.scalars(
+                select(Stimulus).where(
+                    Stimulus.segment_id == jc.target_id, Stimulus.variant == variant
+                )
+            ).all()
+        }
         replaced: list[int] = []
         ids = {}
         for name, (fap_blob, csv_blob) in files.items():
             fap_media = register(session, fap_blob, content_type="text/plain")
             csv_media = register(session, csv_blob, content_type="text/csv")
             stream = stimulus_set.stimuli[name].faps
-            values = dict(fap_media_id=fap_media.id, csv_media_id=csv_media.id,
-                          audio_media_id=audio_media.id, n_frames=int(stream.n_frames),
-                          fps=float(stream.fps), metrics=metrics[name], job_id=jc.job_id,
-                          params={"normalize": normalize, "exaggerate": exaggerate,
-                                  "seed": seed, "uploaded": name in ext_streams})
+            values = dict(
+                fap_media_id=fap_media.id,
+                csv_media_id=csv_media.id,
+                audio_media_id=audio_media.id,
+                n_frames=int(stream.n_frames),
+                fps=float(stream.fps),
+                metrics=metrics[name],
+                job_id=jc.job_id,
+                params={
+                    "normalize": normalize,
+                    "exaggerate": exaggerate,
+                    "seed": seed,
+                    "uploaded": name in ext_streams,
+                },
+            )
             row = existing.get((name, variant))
             if row is None:
-                row = Stimulus(segment_id=jc.target_id, condition=name, variant=variant,
-                               **values)
+                row = Stimulus(segment_id=jc.target_id, condition=name, variant=variant, **values)
                 session.add(row)
             else:
                 replaced += [row.fap_media_id, row.csv_media_id, row.audio_media_id]

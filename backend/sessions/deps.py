@@ -24,7 +24,11 @@ def get_participant_session(
     session: SessionDep, token: Annotated[str, Path(pattern=TOKEN_PATTERN)]
 ) -> SessionContext:
     ps = service.get_session_by_token(session=session, token=token)
-    return SessionContext(ps=ps, study=session.get(Study, ps.study_id))
+    ctx = SessionContext(ps=ps, study=session.get(Study, ps.study_id))
+    # End the read transaction: the connection goes back to the pool before this request
+    # waits for a thread to run its route (expire_on_commit=False keeps the rows loaded).
+    session.commit()
+    return ctx
 
 
 ParticipantDep = Annotated[SessionContext, Depends(get_participant_session)]

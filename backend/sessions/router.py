@@ -11,6 +11,7 @@ from backend.captures.models import Stimulus
 from backend.db import SessionDep
 from backend.errors import NotFound
 from backend.media import MediaStore
+from backend.ratelimit import BALLOTS, SESSIONS, limit
 from backend.sessions import service
 from backend.sessions.deps import ParticipantDep, SessionContext
 from backend.sessions.schemas import (
@@ -52,17 +53,22 @@ def _session_out(session, ctx: SessionContext, *, resumed: bool = False) -> Sess
 def start_session(slug: Annotated[str, Path(max_length=64)], request: Request,
                   response: Response, session: SessionDep,
                   body: Annotated[SessionStart | None, Body()] = None) -> SessionOut:
+    limit(request, SESSIONS)
     ps, study, resumed = service.start_session(
         session=session, slug=slug, external_id=body.external_id if body else None,
         slot_timeout_s=request.app.state.settings.session_slot_timeout_s)
     if resumed:
         response.status_code = 200
-    return _session_out(session, SessionContext(ps, study), resumed=resumed)
+    out = _session_out(session, SessionContext(ps, study), resumed=resumed)
+    session.close()  # give the connection back on this thread (see backend/db.py)
+    return out
 
 
 @router.get("/sessions/{token}", response_model=SessionOut)
 def get_session(ctx: ParticipantDep, session: SessionDep) -> SessionOut:
-    return _session_out(session, ctx)
+    out = _session_out(session, ctx)
+    session.close()
+    return out
 
 
 def _ref(token: str, stimulus_id: int, frozen: bool) -> StimulusRef:
@@ -77,6 +83,7 @@ def get_trial(ctx: ParticipantDep, session: SessionDep,
     ps, study = ctx.ps, ctx.study
     trial = service.get_trial(ps=ps, index=index)
     answered = next((b for b in ps.ballots if b.trial_index == index), None)
+    session.close()
     block_order = list(dict.fromkeys(t["block_position"] for t in ps.trials))
     return TrialOut(
         trial_index=index, trial_count=ps.trial_count, practice=trial.kind == "practice",
@@ -91,12 +98,14 @@ def get_trial(ctx: ParticipantDep, session: SessionDep,
 
 @router.post("/sessions/{token}/ballots", response_model=BallotOut, status_code=201,
              responses={200: {"model": BallotOut, "description": "already stored (a retry)"}})
-def post_ballot(body: BallotIn, ctx: ParticipantDep, response: Response,
+def post_ballot(body: BallotIn, ctx: ParticipantDep, request: Request, response: Response,
                 session: SessionDep) -> BallotOut:
+    limit(request, BALLOTS, key=ctx.ps.token)
     result = service.submit_ballot(session=session, ps=ctx.ps, study=ctx.study, ballot_in=body)
     if not result.stored:
         response.status_code = 200
     answered = service.answered_indices(session=session, ps=ctx.ps)
+    session.close()  # the connection goes back before the response is written
     return BallotOut(trial_index=body.trial_index, choice=result.ballot.choice,
                      stored=result.stored, answered=len(answered),
                      trial_count=ctx.ps.trial_count,

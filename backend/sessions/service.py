@@ -203,8 +203,8 @@ def submit_ballot(*, session: Session, ps: ParticipantSession, study: Study,
                     .values(answered=ParticipantSession.answered + 1,
                             last_seen_at=utcnow()))
     session.commit()
-    ballot = session.get(Ballot, new_id)
-    return BallotResult(ballot, stored=True)
+    # No reload: the row is exactly what was inserted.
+    return BallotResult(Ballot(id=new_id, **values), stored=True)
 
 
 def complete_session(*, session: Session, ps: ParticipantSession,

@@ -7,7 +7,6 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-
 CONDITION_PATTERN = r"^[A-Za-z0-9_\-]{1,64}$"
 SLUG_PATTERN = r"^[a-z0-9][a-z0-9\-]{2,63}$"
 DEFAULT_CONDITIONS = ["NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH"]

@@ -9,16 +9,13 @@ import {
   rotationMatrix,
   unitScale,
 } from "../src/head/deform";
-import { buildHeadModel } from "../src/head/model";
+import { buildHeadModel, fapDeltasAt } from "../src/head/model";
 
 const model = buildHeadModel();
-const morph = model.geometry.morphAttributes.position!;
 const headWeight = model.geometry.getAttribute("headWeight");
 const IDENTITY = [1, 0, 0, 0, 1, 0, 0, 0, 1];
 
-function deltasAt(index: number): number[][] {
-  return morph.map((a) => [a.getX(index), a.getY(index), a.getZ(index)]);
-}
+const deltasAt = (index: number) => fapDeltasAt(model, index);
 
 /** Deform one vertex with the CPU reference of the shader, FAPs given as {number: value}. */
 function moved(index: number, faps: Record<number, number>, rotation = IDENTITY): number[] {
@@ -137,5 +134,26 @@ describe("head rotation (FAP 48-50) about the neck pivot", () => {
     const frame = new Float32Array(FAP_FRAME_LENGTH);
     frame[49] = 10000;
     expect(rotationMatrix(0, 0.1, 0)[2]).toBeCloseTo(Math.sin(0.1), 12);
+  });
+});
+
+describe("the shader's formula equals the CPU reference", () => {
+  it("sum of weight * coefficient = sum of delta * value / 1024", async () => {
+    const { fapCoefficients } = await import("../src/head/deform");
+    const { WEIGHT_SLOTS } = await import("../src/head/model");
+    const frame = new Float32Array(FAP_FRAME_LENGTH);
+    Object.entries({ 3: 120, 4: -40, 5: -380, 6: 60, 12: -150, 31: 250, 33: 180, 51: -40, 52: -380 }).forEach(
+      ([k, v]) => (frame[Number(k)] = v),
+    );
+    const coeff = fapCoefficients(frame, model.morphFaps, model.fapu);
+    for (const name of ["lip_corner_left", "lip_bottom_inner", "brow_mid_left", "chin"]) {
+      const v = fp(name);
+      const gpu = [0, 0, 0];
+      model.morphFaps.forEach((_f, k) => {
+        for (let c = 0; c < 3; c++) gpu[c] += model.weights[WEIGHT_SLOTS * v + k] * coeff[3 * k + c];
+      });
+      const cpu = moved(v, { 3: 120, 4: -40, 5: -380, 6: 60, 12: -150, 31: 250, 33: 180, 51: -40, 52: -380 });
+      for (let c = 0; c < 3; c++) expect(gpu[c]).toBeCloseTo(cpu[c], 4);
+    }
   });
 });

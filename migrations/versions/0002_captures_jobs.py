@@ -19,8 +19,9 @@ TZ = sa.DateTime(timezone=True)
 
 
 def _media_fk(column: str, table: str) -> sa.ForeignKeyConstraint:
-    return sa.ForeignKeyConstraint([column], ["media_objects.id"],
-                                   name=f"fk_{table}_{column}_media_objects")
+    return sa.ForeignKeyConstraint(
+        [column], ["media_objects.id"], name=f"fk_{table}_{column}_media_objects"
+    )
 
 
 def upgrade() -> None:
@@ -57,8 +58,12 @@ def upgrade() -> None:
         sa.Column("updated_at", TZ, nullable=False),
         _media_fk("video_media_id", "captures"),
         _media_fk("audio_media_id", "captures"),
-        sa.ForeignKeyConstraint(["created_by_id"], ["users.id"], ondelete="SET NULL",
-                                name="fk_captures_created_by_id_users"),
+        sa.ForeignKeyConstraint(
+            ["created_by_id"],
+            ["users.id"],
+            ondelete="SET NULL",
+            name="fk_captures_created_by_id_users",
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_captures"),
     )
     op.create_index("ix_captures_status", "captures", ["status"])
@@ -69,8 +74,12 @@ def upgrade() -> None:
         sa.Column("kind", sa.String(30), nullable=False),
         sa.Column("media_id", sa.Integer(), nullable=False),
         sa.Column("created_at", TZ, nullable=False),
-        sa.ForeignKeyConstraint(["capture_id"], ["captures.id"], ondelete="CASCADE",
-                                name="fk_capture_artifacts_capture_id_captures"),
+        sa.ForeignKeyConstraint(
+            ["capture_id"],
+            ["captures.id"],
+            ondelete="CASCADE",
+            name="fk_capture_artifacts_capture_id_captures",
+        ),
         _media_fk("media_id", "capture_artifacts"),
         sa.PrimaryKeyConstraint("id", name="pk_capture_artifacts"),
         sa.UniqueConstraint("capture_id", "kind", name="uq_capture_artifacts_kind"),
@@ -85,8 +94,12 @@ def upgrade() -> None:
         sa.Column("start_frame", sa.Integer(), nullable=False),
         sa.Column("n_frames", sa.Integer(), nullable=False),
         sa.Column("created_at", TZ, nullable=False),
-        sa.ForeignKeyConstraint(["capture_id"], ["captures.id"], ondelete="CASCADE",
-                                name="fk_segments_capture_id_captures"),
+        sa.ForeignKeyConstraint(
+            ["capture_id"],
+            ["captures.id"],
+            ondelete="CASCADE",
+            name="fk_segments_capture_id_captures",
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_segments"),
     )
     op.create_index("ix_segments_capture_id", "segments", ["capture_id"])
@@ -100,8 +113,12 @@ def upgrade() -> None:
         sa.Column("n_frames", sa.Integer(), nullable=False),
         sa.Column("fps", sa.Float(), nullable=False),
         sa.Column("created_at", TZ, nullable=False),
-        sa.ForeignKeyConstraint(["segment_id"], ["segments.id"], ondelete="CASCADE",
-                                name="fk_segment_faps_segment_id_segments"),
+        sa.ForeignKeyConstraint(
+            ["segment_id"],
+            ["segments.id"],
+            ondelete="CASCADE",
+            name="fk_segment_faps_segment_id_segments",
+        ),
         _media_fk("media_id", "segment_faps"),
         sa.PrimaryKeyConstraint("id", name="pk_segment_faps"),
         sa.UniqueConstraint("segment_id", "name", name="uq_segment_faps_name"),
@@ -122,8 +139,12 @@ def upgrade() -> None:
         sa.Column("job_id", sa.Integer(), nullable=True),
         sa.Column("created_at", TZ, nullable=False),
         sa.Column("updated_at", TZ, nullable=False),
-        sa.ForeignKeyConstraint(["segment_id"], ["segments.id"], ondelete="CASCADE",
-                                name="fk_stimuli_segment_id_segments"),
+        sa.ForeignKeyConstraint(
+            ["segment_id"],
+            ["segments.id"],
+            ondelete="CASCADE",
+            name="fk_stimuli_segment_id_segments",
+        ),
         _media_fk("fap_media_id", "stimuli"),
         _media_fk("csv_media_id", "stimuli"),
         _media_fk("audio_media_id", "stimuli"),
@@ -155,8 +176,9 @@ def upgrade() -> None:
         sa.Column("finished_at", TZ, nullable=True),
         sa.Column("updated_at", TZ, nullable=False),
         sa.PrimaryKeyConstraint("id", name="pk_jobs"),
-        sa.CheckConstraint("status IN ('queued', 'running', 'done', 'failed')",
-                           name="ck_jobs_status"),
+        sa.CheckConstraint(
+            "status IN ('queued', 'running', 'done', 'failed')", name="ck_jobs_status"
+        ),
     )
     op.create_index("ix_jobs_target", "jobs", ["target_type", "target_id"])
     op.create_index("ix_jobs_status_run_after", "jobs", ["status", "run_after"])

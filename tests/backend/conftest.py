@@ -19,13 +19,13 @@ from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
-from migrations import runner as migrations
 from backend.app import create_app
 from backend.auth import service as auth_service
 from backend.captures.models import Capture, Segment, Stimulus
 from backend.db import Base
 from backend.media import MediaStore, register
 from backend.settings import Settings
+from migrations import runner as migrations
 
 PG_SERVER_URL = os.environ.get("VISPRO_TEST_PG_URL",
                                "postgresql+psycopg://postgres@127.0.0.1:5432/test")

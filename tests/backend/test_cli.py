@@ -25,6 +25,7 @@ def test_migrate_and_createuser(tmp_path, monkeypatch, capsys):
     assert "at least 10 characters" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # processes a synthetic capture end to end (~50 s on 2 busy cores)
 def test_demo_is_ready_and_idempotent(tmp_path, monkeypatch, capsys):
     pytest.importorskip("backend.captures.demo")
     monkeypatch.delenv("DATABASE_URL", raising=False)

@@ -37,7 +37,7 @@ CHROMIUM_ARGS = [
 ]
 # Clips play this many times faster in the tests (the heads follow the audio clock at any
 # rate); a whole study then takes seconds instead of minutes. See docs/frontend.md.
-TEST_PLAYBACK_RATE = 8.0
+TEST_PLAYBACK_RATE = 16.0
 
 
 def _vispro() -> list[str]:

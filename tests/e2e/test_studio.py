@@ -56,3 +56,23 @@ def test_study_progress_ordering_and_report_show_the_ballots(server, page, artif
         page.click("a[href$='report.csv?table=ballots']")
     text = dl.value.path().read_text()
     assert len(text.strip().splitlines()) == n_ballots + 1  # header + one row per ballot
+
+
+def test_capture_quality_view_and_stimulus_preview(server, page, artifacts):
+    _login(page, server)
+    page.click("a[href='/studio/captures']")
+    page.wait_for_selector("#captures a")
+    page.click("#captures a")
+    page.wait_for_selector("#quality-table")
+    page.wait_for_selector("#marker-view canvas")
+    page.wait_for_selector("#plots svg")
+    labels = page.locator("#plots svg text").all_text_contents()
+    assert any(t.startswith("FAP 31") for t in labels)
+    assert any(t.startswith("F0 (Hz)") for t in labels)
+    page.wait_for_selector("#jobs .bar")
+    page.click("button[data-seg]")
+    page.wait_for_selector("#pv-play")
+    page.click("#pv-play")
+    page.wait_for_function("() => (window.__vispro_stats || {}).frames > 5", timeout=30_000)
+    assert page.evaluate("window.__vispro_stats.lr_frame_diff_max") == 0
+    page.screenshot(path=str(artifacts / "studio-capture.png"), full_page=True)

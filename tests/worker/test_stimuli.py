@@ -252,3 +252,35 @@ def test_cli_errors(capture, tmp_path, capsys, args, message):
     assert rc == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_on_a_synth_capture_end_to_end(tmp_path, capsys):
+    """`vispro synth-capture` output goes straight in: tracked, FAPs, features, stimuli."""
+    from worker.synth import render_capture
+
+    render_capture(tmp_path / "cap", seconds=6.0, seed=1)
+    rc = main(
+        [
+            "stimuli",
+            str(tmp_path / "cap"),
+            "--segment",
+            "2:5",
+            "--conditions",
+            "NO_PROSODY",
+            "RANDOM",
+            "GROUND_TRUTH",
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
+    assert rc == 0
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["segment"]["n_frames"] == 90
+    assert read_fap(tmp_path / "out" / "RANDOM.fap", expected_frames=90).n_frames == 90
+    capsys.readouterr()
+    rc = main(
+        ["stimuli", str(tmp_path / "cap"), "--segment", "2:5", "--out", str(tmp_path / "out2")]
+    )
+    assert rc == 2
+    assert "too short to train the speech-driven head model" in capsys.readouterr().err
+    assert not (tmp_path / "out2").exists()

@@ -219,13 +219,16 @@ def test_brightest_blobs_are_at_the_true_positions(clean):
 
 
 def test_blob_size_and_brightness(clean):
-    frame = _frames(clean.video_path, {100})[100]
-    labels, n = ndimage.label(frame > 60)
-    assert n == 17
-    widths = [sl[1].stop - sl[1].start for sl in ndimage.find_objects(labels)]
-    assert 3 <= min(widths) and max(widths) <= 10
-    peaks = ndimage.maximum(frame, labels, range(1, n + 1))
-    assert min(peaks) >= 200 and max(peaks) <= 255
+    frames = _frames(clean.video_path, {30, 100})
+    for i in (30, 100):
+        labels, n = ndimage.label(frames[i] > 60)
+        assert n == 17
+        widths = [sl[1].stop - sl[1].start for sl in ndimage.find_objects(labels)]
+        assert 3 <= min(widths) and max(widths) <= 10
+    # still markers (neutral pose) are near saturation; moving ones are blurred and dimmer
+    labels, n = ndimage.label(frames[30] > 60)
+    peaks = ndimage.maximum(frames[30], labels, range(1, n + 1))
+    assert min(peaks) >= 220 and max(peaks) <= 255
 
 
 def test_noisy_capture_has_noise_glare_and_recorded_occlusions(noisy):

@@ -31,6 +31,14 @@ MAX_SHORTFALL_S = 1.0
 MAX_SHORTFALL_FRACTION = 0.05
 
 
+def _mono(frame: av.AudioFrame) -> np.ndarray:
+    """Average of the channels of a planar float frame [shape=(n_samples,), float32]."""
+    planes = frame.to_ndarray()
+    if planes.shape[0] == 1:
+        return planes[0].astype(np.float32, copy=True)
+    return planes.mean(axis=0, dtype=np.float64).astype(np.float32)
+
+
 def load_audio(path: str | os.PathLike[str], *, sr: int = DEFAULT_SR) -> np.ndarray:
     """Decode an audio file (WAV, FLAC, ...) or a video's audio track to mono at ``sr``.
 
@@ -80,10 +88,10 @@ def load_audio(path: str | os.PathLike[str], *, sr: int = DEFAULT_SR) -> np.ndar
                     # Planar float at the target rate, channels kept: averaged below.
                     resampler = av.AudioResampler(format="fltp", layout=frame.layout.name, rate=sr)
                 for out in resampler.resample(frame):
-                    chunks.append(out.to_ndarray().mean(axis=0, dtype=np.float64))
+                    chunks.append(_mono(out))
             if resampler is not None:
                 for out in resampler.resample(None):
-                    chunks.append(out.to_ndarray().mean(axis=0, dtype=np.float64))
+                    chunks.append(_mono(out))
         except av.error.FFmpegError as exc:
             done_s = sum(len(c) for c in chunks) / sr
             raise VisproError(
@@ -91,7 +99,8 @@ def load_audio(path: str | os.PathLike[str], *, sr: int = DEFAULT_SR) -> np.ndar
             ) from exc
     finally:
         container.close()
-    samples = (np.concatenate(chunks) if chunks else np.zeros(0)).astype(np.float32)
+    # float32 chunks: a 10-minute recording costs ~40 MB, not twice that in float64
+    samples = np.concatenate(chunks) if chunks else np.zeros(0, dtype=np.float32)
     if samples.size == 0:
         raise VisproError(f"{p.name}: the audio track is empty (no samples)")
     if not np.all(np.isfinite(samples)):

@@ -8,7 +8,9 @@ only positive values (eq. 34); head channels keep both signs (4.3.3).
 
 The thesis set the scale factors by hand "to approximate typical values" of the real motion;
 here each channel's scale makes the noise's standard deviation equal to the subject's
-ground-truth standard deviation of that FAP (the reproducible equivalent, NOTES.md).
+ground-truth standard deviation of that FAP (the reproducible equivalent, NOTES.md). For the
+head the thesis also adjusted the "frequency values"; :func:`match_period` does that from
+data, choosing eq. 33's divisor so the noise has the subject's spectral centroid.
 """
 
 from __future__ import annotations

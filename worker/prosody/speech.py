@@ -10,7 +10,7 @@ audio just before the segment (never on measured head motion).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -63,7 +63,6 @@ class SpeechDrivenOptions:
     min_train_s: float = 30.0
     order_grid: dict | None = None
     n_folds: int = 5
-    extra: dict = field(default_factory=dict)
 
 
 def training_mask(n_frames: int, *, segment: tuple[int, int], guard_frames: int) -> np.ndarray:

@@ -160,6 +160,17 @@ def _marker_world(subject: Subject, sample: MotionSample) -> np.ndarray:
     )
 
 
+def _project_times(
+    motion: FaceMotion, subject: Subject, camera: Camera, times_s: np.ndarray
+) -> np.ndarray:
+    """Marker pixels [shape=(n, 17, 2)] at ``times_s``, in blocks to bound the memory."""
+    out = np.empty((len(times_s), N_MARKERS, 2))
+    for lo in range(0, len(times_s), 8192):
+        hi = min(len(times_s), lo + 8192)
+        out[lo:hi] = camera.project(_marker_world(subject, motion.evaluate(times_s[lo:hi])))
+    return out
+
+
 def _inside(uv: np.ndarray, *, width: int, height: int) -> bool:
     return bool(
         np.all(
@@ -290,7 +301,7 @@ def plan_capture(
         sample = motion.evaluate(times)
         world = _marker_world(subject, sample)
         positions = camera.project(world)
-        sub_uv = camera.project(_marker_world(subject, motion.evaluate(sub_times))).reshape(
+        sub_uv = _project_times(motion, subject, camera, sub_times).reshape(
             n_frames, SUBFRAMES, N_MARKERS, 2
         )
         if _inside(sub_uv, width=camera.width, height=camera.height):
@@ -456,6 +467,11 @@ def render_capture(
     -------
     SynthCapture
     """
+    # Cheap checks first, so a bad --out fails before the planning work.
+    _check_args(seconds=seconds, seed=seed, width=width, height=height, fps=fps)
+    if audio_path is not None and not Path(audio_path).is_file():
+        raise VisproError(f"--audio {audio_path} does not exist; pass a WAV/FLAC file")
+    out = _check_out_dir(out_dir)
     plan = plan_capture(
         seconds=seconds,
         seed=seed,
@@ -467,7 +483,6 @@ def render_capture(
         noise_sigma=noise_sigma,
         sr=sr,
     )
-    out = _check_out_dir(out_dir)
     video_path = out / "video.mkv"
     with atomic_path(video_path) as tmp:
         _encode_frames(plan, tmp, progress)

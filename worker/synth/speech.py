@@ -43,7 +43,7 @@ def tiled_speech(
     ndarray [shape=(n_samples,), dtype=float32]
     """
     sentence = example_speech(sr)
-    out = rng.normal(0.0, ROOM_NOISE_RMS, size=n_samples)
+    out = rng.standard_normal(n_samples, dtype=np.float32) * np.float32(ROOM_NOISE_RMS)
     pos = int(round((neutral_s + 0.3) * sr))
     while pos < n_samples:
         trim = int(rng.uniform(0.0, 0.25) * sr)
@@ -51,7 +51,7 @@ def tiled_speech(
         end = min(n_samples, pos + len(piece))
         out[pos:end] += piece[: end - pos]
         pos = end + int(rng.uniform(0.15, 0.9) * sr)
-    return np.clip(out, -1.0, 1.0).astype(np.float32)
+    return np.clip(out, -1.0, 1.0, out=out)
 
 
 def fitted_speech(path: str | os.PathLike[str], *, n_samples: int, sr: int) -> np.ndarray:
@@ -68,8 +68,8 @@ def fitted_speech(path: str | os.PathLike[str], *, n_samples: int, sr: int) -> n
 def loudness_envelope(audio: np.ndarray, sr: int) -> np.ndarray:
     """Speech loudness every :data:`HOP_S`, normalised so that loud speech is about 1.
 
-    RMS over 30 ms windows, divided by its 95th percentile over the active frames (RMS
-    above 10 % of the maximum); 0 = silence.
+    RMS over 30 ms windows (three 10 ms hops), divided by its 95th percentile over the
+    active frames (RMS above 10 % of the maximum); 0 = silence.
 
     Returns
     -------
@@ -77,12 +77,18 @@ def loudness_envelope(audio: np.ndarray, sr: int) -> np.ndarray:
         Hop k covers ``k * HOP_S``; values in [0, ~1.3].
     """
     hop = int(round(HOP_S * sr))
-    win = int(round(0.030 * sr))
-    x = np.asarray(audio, dtype=np.float64)
+    x = np.asarray(audio, dtype=np.float32)
     n_hops = max(1, int(np.ceil(len(x) / hop)))
-    padded = np.concatenate([np.zeros(win // 2), x, np.zeros(win + hop)])
-    power = np.convolve(padded**2, np.ones(win) / win, mode="valid")
-    rms = np.sqrt(np.maximum(power[::hop][:n_hops], 0.0))
+    power = np.zeros(n_hops)
+    for lo in range(0, n_hops, 6000):  # blocks of 60 s keep the squares small
+        hi = min(n_hops, lo + 6000)
+        block = np.zeros((hi - lo) * hop, dtype=np.float32)
+        seg = x[lo * hop : hi * hop]
+        block[: len(seg)] = seg
+        power[lo:hi] = np.mean(block.reshape(-1, hop).astype(np.float64) ** 2, axis=1)
+    # 30 ms window: this hop and its two neighbours
+    power = np.convolve(power, np.ones(3) / 3.0, mode="same")
+    rms = np.sqrt(np.maximum(power, 0.0))
     active = rms > 0.1 * rms.max()
     ref = np.percentile(rms[active], 95) if active.any() else 1.0
     env = rms / max(ref, 1e-9)
@@ -92,15 +98,23 @@ def loudness_envelope(audio: np.ndarray, sr: int) -> np.ndarray:
 
 
 def f0_contour(audio: np.ndarray, sr: int) -> np.ndarray:
-    """F0 every :data:`HOP_S` (Hz, 0 where unvoiced), by pysptk's RAPT (60-300 Hz)."""
+    """F0 every :data:`HOP_S` (Hz, 0 where unvoiced), by pysptk's RAPT (60-300 Hz).
+
+    Long recordings are analysed in 30 s blocks (RAPT copies its input several times).
+    """
     import pysptk
 
     hop = int(round(HOP_S * sr))
-    x = np.asarray(audio, dtype=np.float32) * 32768.0
-    f0 = pysptk.rapt(x, fs=sr, hopsize=hop, min=60, max=300, otype="f0")
     n_hops = max(1, int(np.ceil(len(audio) / hop)))
     out = np.zeros(n_hops)
-    out[: min(n_hops, len(f0))] = f0[:n_hops]
+    block = 3000  # hops: 30 s
+    for lo in range(0, n_hops, block):
+        seg = np.asarray(audio[lo * hop : (lo + block) * hop], dtype=np.float32) * 32768.0
+        if len(seg) < 4 * hop:
+            break  # too short for an F0 estimate: left unvoiced
+        f0 = pysptk.rapt(seg, fs=sr, hopsize=hop, min=60, max=300, otype="f0")
+        k = min(len(f0), n_hops - lo, block)
+        out[lo : lo + k] = f0[:k]
     return out
 
 

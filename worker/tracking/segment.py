@@ -246,8 +246,8 @@ def refine_windows(
     In each window: the background level and noise are the median and MAD of the window's
     border ring; the blob is the one holding the above-threshold pixel nearest the window's
     centre (a glare spot elsewhere in the window is ignored); its centre is the
-    intensity-weighted centroid of ``max(I - background - 2 sd, 0)`` over a square that is
-    re-centred on the estimate ``iterations`` times: 9x9 first, then sized to the blob.
+    intensity-weighted centroid of ``max(I - background - 2 sd, 0)`` over a mask re-centred
+    on the estimate ``iterations`` times: a 9x9 square first, then discs sized to the blob.
 
     Parameters
     ----------
@@ -294,8 +294,9 @@ def refine_windows(
     p_loc = (safe - o).astype(np.float32)  # (m, 2) requested centre within its window
     pr = np.rint(p_loc).astype(np.int64)
     mi = np.arange(m)
-    cxy = pr.astype(np.float32)
-    centre_above = above[mi, pr[:, 1], pr[:, 0]]
+    pr = np.minimum(np.maximum(pr, 0), size - 1)
+    sx, sy = pr[:, 0].copy(), pr[:, 1].copy()
+    centre_above = above[mi, sy, sx]
     if not centre_above.all():
         # start at the above-threshold pixel nearest the requested centre, so that a glare
         # spot elsewhere in the window is not what gets refined
@@ -303,37 +304,87 @@ def refine_windows(
         d = (arf[None, None, :] - p_loc[sel][:, :, None]) ** 2  # (k, 2, size)
         d2 = d[:, 0][:, None, :] + d[:, 1][:, :, None] + (1.0 - above_f[sel]) * np.float32(1e6)
         start = np.argmin(d2.reshape(sel.size, -1), axis=1)
-        cxy[sel, 0] = start % size
-        cxy[sel, 1] = start // size
+        sx[sel] = start % size
+        sy[sel] = start // size
+    cxy = np.column_stack([sx, sy]).astype(np.float32)
 
     wgt = win8 - (bg + NOISE_CUT_SD * sd + 0.5)[:, None, None]
     np.maximum(wgt, 0.0, out=wgt)
-    # square masks are separable: a column profile is the row-masked sum of the window
-    # (a batched vector-matrix product), then column-masked; likewise for rows
-    radius = np.full((m, 1), 4.0, dtype=np.float32)  # first pass 9x9: most of any marker
-    inside = None
-    for it in range(max(2, iterations)):
-        inside = (np.abs(arf[None, None, :] - cxy[:, :, None]) <= radius[:, :, None]).astype(
-            np.float32)  # (m, 2, size): columns inside, rows inside
-        cols_in, rows_in = inside[:, 0], inside[:, 1]
-        if it == 0:
-            # blob half-size from its above-threshold area in the first square
-            area0 = (np.matmul(rows_in[:, None, :], above_f)[:, 0] * cols_in).sum(axis=1)
-            radius = np.minimum(np.sqrt(area0) / 2 + 2.5, half_window_px - 0.5)
-            radius = np.maximum(radius, 3.0).astype(np.float32)[:, None]
-        col = np.matmul(rows_in[:, None, :], wgt)[:, 0] * cols_in
-        row = np.matmul(wgt, cols_in[:, :, None])[:, :, 0] * rows_in
+    # first pass: a 9x9 square, separable (a column profile is the row-masked sum of the
+    # window, a batched vector-matrix product); it also measures the blob's size
+    half0 = np.float32(4.0)
+    rows_in = (np.abs(arf[None, :] - cxy[:, 1:2]) <= half0).astype(np.float32)
+    cols_in = (np.abs(arf[None, :] - cxy[:, 0:1]) <= half0).astype(np.float32)
+    area0 = (np.matmul(rows_in[:, None, :], above_f)[:, 0] * cols_in).sum(axis=1)
+    col = np.matmul(rows_in[:, None, :], wgt)[:, 0] * cols_in
+    row = np.matmul(wgt, cols_in[:, :, None])[:, :, 0] * rows_in
+    tot = col.sum(axis=1)
+    new = np.column_stack([col @ arf, row @ arf]) / np.maximum(tot, 1e-12)[:, None]
+    cxy = np.where((tot > 0)[:, None], new, cxy)
+    # then discs sized to the blob (its radius plus 2.5 px of skirt): a disc, unlike a
+    # square, keeps out the skirt of a reflection sitting diagonally next to the marker
+    r2 = (np.minimum(np.sqrt(area0 / np.pi) + 2.5, half_window_px - 0.5) ** 2).astype(
+        np.float32)[:, None, None]
+    disc = None
+    for _ in range(max(1, iterations - 1)):
+        dx2 = (arf[None, :] - cxy[:, 0:1]) ** 2
+        dy2 = (arf[None, :] - cxy[:, 1:2]) ** 2
+        disc = (dx2[:, None, :] + dy2[:, :, None]) <= r2
+        wm = wgt * disc
+        col = wm.sum(axis=1)
+        row = wm.sum(axis=2)
         tot = col.sum(axis=1)
-        good = tot > 0
         new = np.column_stack([col @ arf, row @ arf]) / np.maximum(tot, 1e-12)[:, None]
-        cxy = np.where(good[:, None], new, cxy)
-    cols_in, rows_in = inside[:, 0], inside[:, 1]
-    area = (np.matmul(rows_in[:, None, :], above_f)[:, 0] * cols_in).sum(axis=1)
+        cxy = np.where((tot > 0)[:, None], new, cxy)
+    area = (above_f * disc).sum(axis=(1, 2))
     stray_px = np.rint(n_above - area).astype(np.int64)
     area = area.astype(np.float64)
+    for i in np.flatnonzero(stray_px > 0):
+        # another blob shares the window (rare): mask it and its skirt out, then refine again
+        cxy[i] = _refine_apart(above[i], wgt[i], cxy[i], start_xy=(int(sx[i]), int(sy[i])),
+                               r2=float(r2[i, 0, 0]), iterations=max(1, iterations - 1))
     xy = (cxy + o).astype(np.float64)
     xy[~found] = np.nan
     return WindowResult(xy, found, area, stray_px, o)
+
+
+_SKIRT_KERNEL = np.ones((5, 5), np.uint8)  # a neighbour's skirt reaches ~2 px past its
+# above-threshold pixels (spots of sigma <= 2.2 px at 100 of ~240 grey levels)
+
+
+def _refine_apart(above: np.ndarray, wgt: np.ndarray, cxy: np.ndarray, *,
+                  start_xy: tuple[int, int], r2: float, iterations: int) -> np.ndarray:
+    """Centroid of the blob at ``start_xy`` in one window with the other blobs masked out.
+
+    Parameters
+    ----------
+    above : ndarray [shape=(s, s), bool]
+    wgt : ndarray [shape=(s, s), float32]
+        Background-subtracted weights.
+    cxy : ndarray [shape=(2,)]
+        Current estimate (window coordinates).
+
+    Returns
+    -------
+    ndarray [shape=(2,), float32]
+    """
+    n, lab = cv2.connectedComponents(above.view(np.uint8), connectivity=8)
+    if n <= 2 or not above[start_xy[1], start_xy[0]]:
+        return cxy
+    own = lab == lab[start_xy[1], start_xy[0]]
+    others = (lab > 0) & ~own
+    excl = cv2.dilate(others.view(np.uint8), _SKIRT_KERNEL).view(bool) & ~own
+    w = np.where(excl, 0.0, wgt)
+    ar = np.arange(w.shape[0], dtype=np.float32)
+    c = cxy.astype(np.float32).copy()
+    for _ in range(iterations):
+        disc = ((ar[None, :] - c[0]) ** 2 + (ar[:, None] - c[1]) ** 2) <= r2
+        wm = w * disc
+        tot = float(wm.sum())
+        if tot <= 0:
+            break
+        c = np.array([(wm.sum(axis=0) @ ar) / tot, (wm.sum(axis=1) @ ar) / tot], np.float32)
+    return c
 
 
 def _limits(x_max: int, y_max: int) -> np.ndarray:

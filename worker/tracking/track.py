@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from worker.errors import VisproError
-from worker.markers import N_MARKERS
+from worker.markers import MARKER_IDS, N_MARKERS
 from worker.tracking import segment
 from worker.tracking.label import (
     _ABOVE_IDX,
@@ -42,13 +42,19 @@ from worker.tracking.label import (
 from worker.tracking.quality import LONG_GAP_S, TrackingQuality, gap_runs, quality_from_seen
 
 METHODS = ("fast", "thesis")
-GATE_PX = 12.0  # a slow marker is within this of its constant-velocity prediction ...
-GATE_SPEED_FACTOR = 0.6  # ... a fast one (lips open at up to ~10 px/frame) is off by its
-# change of velocity, up to about its speed at a reversal: the gate widens with 0.6 x speed
+GATE_PX = 12.0  # mouth and jaw markers: within this of their constant-velocity prediction
+# (synthetic lips reach 10 px/frame and change velocity by up to ~9.6 px/frame) ...
+GATE_RIGID_PX = 8.0  # ... the others ride on the head (frame, nose) or move slowly (brows,
+# cheeks), and a tighter gate keeps nearby reflections out
+MOUTH_MARKERS = ("lip_top", "lip_bottom", "lip_corner_left", "lip_corner_right", "chin")
+GATE_SPEED_FACTOR = 0.6  # a fast marker is off by its change of velocity, up to about its
+# speed at a reversal: the gate widens with 0.6 x its last speed (px/frame)
 GATE_LOST_PX = 20.0  # cap of a lost marker's gate: its prediction (the head's translation
 # only) drifts from the truth as the face moves under it ...
-GATE_GROWTH_PX = 2.0  # ... so its gate widens by 2 px per frame lost, from GATE_PX; a glare
-# spot that appears next to a marker just lost is then rarely within reach
+GATE_GROWTH_PX = 1.0  # ... so its gate widens by 1 px per frame lost
+AREA_RATIO_LOST = 2.0  # a lost marker is reacquired only by a blob of about its own size: a
+# reflection next to an occluded marker is the likeliest mistake (their sizes overlap, but
+# a reflection's peak is often lower, hence a smaller area above the threshold)
 FULL_FRAME_AFTER_FRAMES = 10  # fast method: a marker lost this long is searched for in the
 # whole frame (every 10th frame); before that, in a crop around its predicted position
 AREA_RATIO_MAX = 4.0  # a candidate 4x bigger or smaller than the marker's usual area is glare
@@ -114,7 +120,8 @@ class _Tracker:
         self.lost_for = np.zeros(N_MARKERS, dtype=np.int64)
         self.speed = np.zeros(N_MARKERS)  # px/frame, last measured (kept while lost)
         self.area = np.full(N_MARKERS, np.nan)
-        self.gate_px = gate_px
+        self.base_gate = np.array([gate_px if name in MOUTH_MARKERS else
+                                   min(gate_px, GATE_RIGID_PX) for name in MARKER_IDS])
         self.gate_lost_px = gate_lost_px
         self.swaps_detected = 0
         self.swaps_corrected = 0
@@ -126,29 +133,42 @@ class _Tracker:
         return self.pos + self.vel
 
     def gates(self) -> np.ndarray:
-        base = self.gate_px + GATE_SPEED_FACTOR * self.speed
+        base = self.base_gate + GATE_SPEED_FACTOR * self.speed
         grown = base + GATE_GROWTH_PX * (self.lost_for + 1) * (~self.tracked)
         return np.minimum(grown, self.gate_lost_px)
 
     def update(self, found_xy: np.ndarray, found: np.ndarray) -> None:
         """Advance the state with this frame's assignment (NaN rows where not found)."""
+        if found.all() and self.tracked.all():  # the common case, kept cheap
+            self.vel = found_xy - self.pos
+            self.speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
+            self.pos = found_xy.copy()
+            self.lost_for[:] = 0
+            return
         both = found & self.tracked
-        if np.any(both):
-            shift = np.mean(found_xy[both] - self.pos[both], axis=0)
-        else:
-            shift = np.zeros(2)
-        new_pos = self.pos.copy()
+        shift = np.mean(found_xy[both] - self.pos[both], axis=0) if both.any() else 0.0
         new_vel = np.zeros_like(self.vel)
         new_vel[both] = found_xy[both] - self.pos[both]
         self.speed[both] = np.hypot(new_vel[both, 0], new_vel[both, 1])
-        new_pos[found] = found_xy[found]
-        lost = ~found
         # a lost marker follows the head's mean translation until it is reacquired
-        new_pos[lost] = self.pos[lost] + shift
-        self.pos = new_pos
+        self.pos = np.where(found[:, None], found_xy, self.pos + shift)
         self.vel = new_vel
         self.lost_for = np.where(found, 0, self.lost_for + 1)
         self.tracked = found.copy()
+
+    def size_ok(self, found: np.ndarray, area: np.ndarray) -> tuple[np.ndarray, int]:
+        """Drop candidates whose area is far from the marker's running area.
+
+        Returns the kept mask and how many were dropped (rejected as spurious).
+        """
+        known = found & np.isfinite(self.area)
+        if not known.any():
+            return found, 0
+        limit = np.where(self.tracked, AREA_RATIO_MAX, AREA_RATIO_LOST)[known]
+        ratio = area[known] / np.maximum(self.area[known], 1.0)
+        bad = np.zeros(N_MARKERS, dtype=bool)
+        bad[known] = (ratio > limit) | (ratio < 1.0 / limit)
+        return found & ~bad, int(bad.sum())
 
     def update_area(self, area: np.ndarray, found: np.ndarray) -> None:
         new = np.isnan(self.area) & found
@@ -349,19 +369,11 @@ def track_frames(
         area = np.full(N_MARKERS, np.nan)
         xy[found] = blobs.xy[match[found]]
         area[found] = blobs.area_px[match[found]]
-        found, rejected = _size_gate(found, area)
+        found, rejected = trk.size_ok(found, area)
         trk.spurious += leftover + rejected
         xy[~found] = np.nan
         trk.update_area(area, found)
         return xy, found
-
-    def _size_gate(found: np.ndarray, area: np.ndarray) -> tuple[np.ndarray, int]:
-        ref = trk.area
-        known = found & np.isfinite(ref)
-        ratio = np.ones(N_MARKERS)
-        ratio[known] = area[known] / np.maximum(ref[known], 1.0)
-        bad = known & ((ratio > AREA_RATIO_MAX) | (ratio < 1.0 / AREA_RATIO_MAX))
-        return found & ~bad, int(bad.sum())
 
     for (idx, _shape), blobs in zip(head, neutral_blobs, strict=True):
         xy, found = assign_blobs(blobs)
@@ -413,30 +425,24 @@ def _fast_step(frame, trk: _Tracker, threshold: int, assign_blobs):
     gates = trk.gates()
     xy = res.xy
     found = res.found
-    d = np.linalg.norm(xy - pred, axis=1)
+    d = np.hypot(xy[:, 0] - pred[:, 0], xy[:, 1] - pred[:, 1])
     direct = found & (d <= gates)
     # two windows locked on one blob (a marker hidden next to a neighbour): resolve one-to-one
-    clash = False
-    if direct.sum() > 1:
-        q = xy[direct]
-        dd = np.linalg.norm(q[:, None, :] - q[None, :, :], axis=2)
-        clash = bool(np.any(dd[np.triu_indices(q.shape[0], 1)] < 1.5))
-    if clash:
-        cand = segment._dedupe(segment.Blobs(xy[found], res.area_px[found]), radius_px=1.5)
-        return assign_blobs(cand)
+    q = xy[direct]
+    if q.shape[0] > 1:
+        dd = np.hypot(q[:, None, 0] - q[None, :, 0], q[:, None, 1] - q[None, :, 1])
+        np.fill_diagonal(dd, np.inf)
+        if dd.min() < 1.5:
+            cand = segment._dedupe(segment.Blobs(xy[found], res.area_px[found]), radius_px=1.5)
+            return assign_blobs(cand)
     area = np.where(direct, res.area_px, np.nan)
-    ref = trk.area
-    known = direct & np.isfinite(ref)
-    bad = np.zeros(N_MARKERS, dtype=bool)
-    ratio = area[known] / np.maximum(ref[known], 1.0)
-    bad[known] = (ratio > AREA_RATIO_MAX) | (ratio < 1.0 / AREA_RATIO_MAX)
-    direct &= ~bad
-    trk.spurious += int(bad.sum())
-    trk.spurious += int((found & ~direct & ~bad).sum())  # a blob outside the gate: rejected
+    direct, rejected = trk.size_ok(direct, area)
+    trk.spurious += rejected
     trk.spurious += _stray_blobs(frame, res, xy, direct, threshold)
     trk.update_area(area, direct)
-    out = np.where(direct[:, None], xy, np.nan)
-    return out, direct
+    if direct.all():
+        return xy, direct
+    return np.where(direct[:, None], xy, np.nan), direct
 
 
 def _merge_windows(res: segment.WindowResult, again: segment.WindowResult,
@@ -526,15 +532,22 @@ def _reacquire(frame, trk: _Tracker, xy: np.ndarray, found: np.ndarray, threshol
         free = np.ones(len(blobs), dtype=bool)
     lost = np.flatnonzero(~found)
     cand = blobs.xy[free]
+    cand_area = blobs.area_px[free]
     pred = trk.predict()[lost]
     match, _ = _assign(pred, trk.gates()[lost], cand)
+    got = np.zeros(N_MARKERS, dtype=bool)
+    area = np.full(N_MARKERS, np.nan)
     xy = xy.copy()
-    found = found.copy()
     for k, j in enumerate(lost):
         if match[k] >= 0:
             xy[j] = cand[match[k]]
-            found[j] = True
-    return xy, found
+            area[j] = cand_area[match[k]]
+            got[j] = True
+    got, rejected = trk.size_ok(got, area)
+    trk.spurious += rejected
+    trk.update_area(area, got)
+    xy[lost[~got[lost]]] = np.nan
+    return xy, found | got
 
 
 def track_video(

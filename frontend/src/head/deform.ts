@@ -7,7 +7,7 @@
  * on this model); rotations 48-50 are v * 1e-5 rad about a pivot in the neck.
  */
 
-import { ANGLE_UNIT_RAD, FAPU_DIVISOR, FAP_BY_NUMBER, type FapUnit } from "./fapTable";
+import { ANGLE_UNIT_RAD, FAPU_DIVISOR, FAP_BY_NUMBER, type FapUnit, directionVector } from "./fapTable";
 
 /** A frame of FAP values indexed by FAP number (index 0 unused, 1..68). */
 export type FapFrame = Float32Array;
@@ -135,4 +135,29 @@ export function deformVertex(
     p[1] + (r[1] - p[1]) * headWeight,
     p[2] + (r[2] - p[2]) * headWeight,
   ];
+}
+
+/**
+ * Per-frame displacement vectors for the vertex shader: for deformation FAP k, the motion of
+ * a vertex of weight 1, value * FAPU / 1024 (mm) along the FAP's direction.
+ *
+ * Returns
+ * -------
+ * out : Float32Array [shape=(3 * morphFaps.length,)]
+ */
+export function fapCoefficients(
+  frame: FapFrame,
+  morphFaps: readonly number[],
+  fapu: Fapu,
+  out: Float32Array = new Float32Array(3 * morphFaps.length),
+): Float32Array {
+  for (let k = 0; k < morphFaps.length; k++) {
+    const def = FAP_BY_NUMBER.get(morphFaps[k])!;
+    const mm = frame[morphFaps[k]] * unitScale(def.unit, fapu);
+    const dir = directionVector(def.positive);
+    out[3 * k] = dir[0] * mm;
+    out[3 * k + 1] = dir[1] * mm;
+    out[3 * k + 2] = dir[2] * mm;
+  }
+  return out;
 }

@@ -9,17 +9,18 @@
  * and the neck are separate parts of the same geometry. Vertex colours paint skin, lips,
  * eyebrows, hair, irises.
  *
- * Deformation (see deform.ts and HeadMaterial.ts): one relative morph target per
- * displacement FAP, holding the displacement for a value of 1024 (one whole FAPU), and a
- * per-vertex head weight for the neck-pivot rotation of FAPs 48-50. Feature points sit on
+ * Deformation (see deform.ts and HeadMaterial.ts): per vertex, one weight per displacement
+ * FAP (a morph target whose delta is weight * FAPU along the FAP's direction, stored as a
+ * scalar so the vertex shader needs no texture fetch), and a head weight for the
+ * neck-pivot rotation of FAPs 48-50. Feature points sit on
  * mesh vertices where their FAP's weight is exactly 1, so a feature point moves exactly
  * value * FAPU / 1024 (pinned in tests/head.test.ts).
  */
 
 import * as THREE from "three";
 
-import { DISPLACEMENT_FAPS, FAP_BY_NUMBER, directionVector } from "./fapTable";
-import type { Fapu } from "./deform";
+import { DISPLACEMENT_FAPS, FAPU_DIVISOR, FAP_BY_NUMBER, directionVector } from "./fapTable";
+import { type Fapu, unitScale } from "./deform";
 
 export type Vec3 = [number, number, number];
 
@@ -30,8 +31,10 @@ export interface FeaturePoint {
 
 export interface HeadModel {
   geometry: THREE.BufferGeometry;
-  /** morphFaps[k] is the FAP number of morph target k. */
+  /** morphFaps[k] is the FAP number of deformation weight k. */
   morphFaps: number[];
+  /** weights[WEIGHT_SLOTS * vertex + k]: how much FAP morphFaps[k] moves the vertex. */
+  weights: Float32Array;
   /** Named feature points (marker names of worker/markers.py plus inner-lip points). */
   featurePoints: Record<string, FeaturePoint>;
   /** FAPU measured on this model, in mm (the contract's marker definition, frontal plane). */
@@ -58,8 +61,8 @@ function srgb(r: number, g: number, b: number): Vec3 {
   return [c.r, c.g, c.b];
 }
 
-const SKIN = srgb(222, 170, 146);
-const SKIN_CHEEK = srgb(220, 150, 132);
+const SKIN = srgb(214, 163, 140);
+const SKIN_CHEEK = srgb(212, 146, 128);
 const LIP = srgb(176, 96, 92);
 const BROW = srgb(72, 52, 40);
 const HAIR = srgb(64, 48, 38);
@@ -204,20 +207,22 @@ class Builder {
 
 function ringYs(): number[] {
   const ys: number[] = [];
-  const domeRings = 26;
+  const domeRings = 16;
   for (let k = 0; k < domeRings; k++) {
     const theta = (k / domeRings) * (Math.PI / 2);
     ys.push(DOME_Y + (TOP_Y - DOME_Y) * Math.cos(theta));
   }
-  const step = 1.8; // 1.8 mm over the face; MOUTH_Y = 30 - 55 * 1.8 is a ring
-  for (let k = 0; k <= 70; k++) ys.push(DOME_Y - k * step);
+  // 2.75 mm over the face (about 3 px in a 480 px viewport): MOUTH_Y = 30 - 36 * 2.75 is a
+  // ring. Finer meshes cost software rendering more than they show.
+  const step = 2.75;
+  for (let k = 0; k <= 46; k++) ys.push(DOME_Y - k * step);
   const last = ys[ys.length - 1];
-  const tail = 8;
+  const tail = 5;
   for (let k = 1; k <= tail; k++) ys.push(lerp(last, BOTTOM_Y, k / tail));
   return ys;
 }
 
-const SEGMENTS = 120;
+const SEGMENTS = 80;
 const FRONT_DENSITY = 0.55; // share of the cubic in the azimuth warp: denser at the face
 
 function azimuth(i: number): number {
@@ -311,6 +316,18 @@ class BrowNodes {
 }
 
 // ---------------------------------------------------------------------------------------
+
+/** Weight slots per vertex (27 displacement FAPs, padded to 7 vec4 attributes). */
+export const WEIGHT_SLOTS = 28;
+
+/** Displacement [dx, dy, dz] of every deformation FAP at value 1024, for one vertex (mm). */
+export function fapDeltasAt(model: HeadModel, index: number): number[][] {
+  return model.morphFaps.map((fap, k) => {
+    const def = FAP_BY_NUMBER.get(fap)!;
+    const w = model.weights[WEIGHT_SLOTS * index + k] * unitScale(def.unit, model.fapu) * FAPU_DIVISOR;
+    return directionVector(def.positive).map((d) => d * w);
+  });
+}
 
 let cached: HeadModel | null = null;
 
@@ -452,8 +469,8 @@ function build(): HeadModel {
     const floorZ = b.pos(v)[2];
     const centre: Vec3 = [ex, ey, floorZ + 4 - eyeRadius];
     eyeCentres.push(centre);
-    const rings = 20;
-    const segs = 28;
+    const rings = 14;
+    const segs = 22;
     const first = b.positions.length / 3;
     for (let r = 0; r <= rings; r++) {
       const alpha = (r / rings) * Math.PI;
@@ -565,15 +582,13 @@ function build(): HeadModel {
   const yBottomOuter = ys[lipBottomOuterRing];
   const n = b.positions.length / 3;
   const morphFaps = [...DISPLACEMENT_FAPS];
-  const deltas = morphFaps.map(() => new Float32Array(3 * n));
+  // one weight per vertex and displacement FAP: the FAP moves the vertex by
+  // weight * value * FAPU / 1024 along the FAP's direction (1 at its feature point)
+  const weights = new Float32Array(WEIGHT_SLOTS * n);
   const fapIndex = new Map(morphFaps.map((f, k) => [f, k]));
   const addDelta = (fap: number, v: number, weight: number) => {
     if (weight <= 1e-5) return;
-    const def = FAP_BY_NUMBER.get(fap)!;
-    const unitMm = def.unit === "MNS" ? fapu.MNS0 : def.unit === "MW" ? fapu.MW0 : def.unit === "ENS" ? fapu.ENS0 : def.unit === "ES" ? fapu.ES0 : fapu.IRISD0;
-    const dir = directionVector(def.positive);
-    const arr = deltas[fapIndex.get(fap)!];
-    for (let c = 0; c < 3; c++) arr[3 * v + c] += dir[c] * unitMm * weight;
+    weights[WEIGHT_SLOTS * v + fapIndex.get(fap)!] += weight;
   };
   // which lip node and contour each lip FAP drives: [node index in lipXs, side, inner?]
   const LIP_FAPS: [number, number, number, boolean][] = [
@@ -651,12 +666,11 @@ function build(): HeadModel {
   geometry.setAttribute("headWeight", new THREE.Float32BufferAttribute(b.headWeight, 1));
   geometry.setIndex(b.indices);
   geometry.computeVertexNormals();
-  geometry.morphTargetsRelative = true;
-  geometry.morphAttributes.position = deltas.map((d, k) => {
-    const attr = new THREE.Float32BufferAttribute(d, 3);
-    attr.name = `fap${morphFaps[k]}`;
-    return attr;
-  });
+  // the weights as vec4 attributes fapWeights0..6 (interleaved: one buffer, stride 28)
+  const interleaved = new THREE.InterleavedBuffer(weights, WEIGHT_SLOTS);
+  for (let a = 0; a < WEIGHT_SLOTS / 4; a++) {
+    geometry.setAttribute(`fapWeights${a}`, new THREE.InterleavedBufferAttribute(interleaved, 4, 4 * a));
+  }
   geometry.computeBoundingSphere();
   if (geometry.boundingSphere) geometry.boundingSphere.radius += 40; // room for the motion
 
@@ -665,6 +679,7 @@ function build(): HeadModel {
   return {
     geometry,
     morphFaps,
+    weights,
     featurePoints,
     fapu,
     pivot: [0, -105, -86],

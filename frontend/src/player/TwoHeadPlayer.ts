@@ -25,16 +25,10 @@ export interface PlayerMedia {
   audio: HTMLAudioElement;
 }
 
+// The heads light themselves (HeadMaterial); the scenes only hold a neutral background.
 function makeScene(): THREE.Scene {
   const scene = new THREE.Scene();
   scene.background = new THREE.Color(0x5f666d);
-  scene.add(new THREE.HemisphereLight(0xf4f1ec, 0x4a3e38, 0.85));
-  const key = new THREE.DirectionalLight(0xfff8f0, 1.9);
-  key.position.set(0.8, 0.7, 0.6);
-  scene.add(key);
-  const fill = new THREE.DirectionalLight(0xdfe6ff, 0.5);
-  fill.position.set(-0.8, 0.0, 0.45);
-  scene.add(fill);
   return scene;
 }
 
@@ -53,6 +47,11 @@ export class TwoHeadPlayer {
   private lastAudioTime = -1;
   private lastAudioChangeMs = 0;
   private pendingClickMs: number | null = null;
+  /** FAP time of the frame drawn last while playing, checked at the next frame. */
+  private lastDrawn: { fapTimeS: number; lr: number } | null = null;
+  /** Smoothed time from drawing a frame to the next frame (its display), ms. */
+  private displayLagMs = 16;
+  private lastFrameStart: number | null = null;
   private resizeObserver: ResizeObserver | null = null;
   /** Called once when the clip has played to its end. */
   onEnded: (() => void) | null = null;
@@ -148,13 +147,25 @@ export class TwoHeadPlayer {
 
   private tick(_rafMs: number): void {
     const playing = this.playing;
+    const start = performance.now();
+    // The frame drawn at the previous callback has been on screen since about now: its drift
+    // is the audio clock now minus the FAP time it showed.
+    if (this.lastDrawn && this.media) {
+      const audioNow = this.audioClock(start);
+      if (playing) {
+        this.stats.recordFrame(start, (audioNow - this.lastDrawn.fapTimeS) * 1000, this.lastDrawn.lr);
+        if (this.stats.summary().frames % 15 === 0) this.stats.publish();
+      }
+      this.lastDrawn = null;
+    }
     if (!playing && !this.dirty) return;
     this.dirty = false;
-    const start = performance.now();
     let drawn = 0;
     let lr = 0;
     if (this.media) {
-      drawn = this.audioClock(start);
+      // draw the pose for the moment this frame will be seen (one display lag ahead)
+      const lagS = playing ? (this.displayLagMs / 1000) * this.media.audio.playbackRate : 0;
+      drawn = this.audioClock(start) + lagS;
       const tl = this.media.left.sampleAt(drawn, this.frames[0]);
       const tr = this.media.right.sampleAt(drawn, this.frames[1]);
       // both inside their streams: the times drawn must be equal (one clock)
@@ -170,14 +181,18 @@ export class TwoHeadPlayer {
       this.renderer.render(this.scenes[k], this.camera);
     }
     if (playing && this.media) {
-      const end = performance.now();
-      const audioAtSubmit = this.audioClock(end);
+      if (this.lastFrameStart !== null) {
+        const gap = Math.min(start - this.lastFrameStart, 250);
+        this.displayLagMs += 0.1 * (gap - this.displayLagMs);
+      }
+      this.lastFrameStart = start;
+      this.lastDrawn = { fapTimeS: drawn, lr };
       if (this.pendingClickMs !== null && this.media.audio.currentTime > 0) {
-        this.stats.clickToPlayMs = end - this.pendingClickMs;
+        this.stats.clickToPlayMs = performance.now() - this.pendingClickMs;
         this.pendingClickMs = null;
       }
-      this.stats.recordFrame(end, (audioAtSubmit - drawn) * 1000, lr);
-      if (this.stats.summary().frames % 15 === 0) this.stats.publish();
+    } else {
+      this.lastFrameStart = null;
     }
   }
 

@@ -4,15 +4,17 @@
  * time, as Figs. 20, 22-26), segments picked on a timeline, and stimuli previewed on the
  * two-head player.
  *
- * The captures API is read as docs/frontend.md ("Studio endpoints") describes; a part the
- * server does not offer shows a message instead of failing the page.
+ * Endpoints: backend/captures/router.py (captures, files, segments, stimuli) and the
+ * capture's jobs; a part the server cannot offer yet (no tracks before tracking has run)
+ * shows a message instead of failing the page.
  */
 
 import { ApiError, getJson, postJson, request, upload } from "../api/http";
-import { fapTrackFromCsv, type FapTrack } from "../player/fapTrack";
+import { FapTrack, fapTrackFromCsv } from "../player/fapTrack";
 import { loadAudio } from "../player/media";
 import { TwoHeadPlayer } from "../player/TwoHeadPlayer";
 import { escapeHtml, fmt } from "../ui/dom";
+import { readNpz } from "./npz";
 import { banner, type StudioCtx } from "./studio";
 
 interface Capture {
@@ -38,16 +40,17 @@ interface Job {
   id: number;
   kind: string;
   status: string;
-  progress: number | null;
+  progress: number;
+  progress_total: number | null;
   error: string | null;
-  attempts?: number;
+  attempts: number;
+  max_attempts: number;
 }
 interface StimulusRow {
   id: number;
   condition: string;
   variant: string;
-  csv_url?: string;
-  audio_url?: string;
+  urls: Record<string, string>;
 }
 
 const jobTag = (s: string) => `<span class="tag ${s === "done" || s === "succeeded" ? "tag-ok" : s === "failed" ? "tag-error" : "tag-warn"}">${escapeHtml(s)}</span>`;
@@ -132,15 +135,19 @@ export async function capturePage(ctx: StudioCtx, id: number): Promise<void> {
   const pollJobs = async () => {
     const box = ctx.main.querySelector<HTMLElement>("#jobs")!;
     try {
-      const jobs = await getJson<Job[]>(`/api/jobs?capture_id=${id}`);
+      const jobs = await getJson<Job[]>(`/api/captures/${id}/jobs`);
       box.innerHTML = jobs.length
         ? `<table class="data"><thead><tr><th>Job</th><th>Status</th><th>Progress</th><th>Error</th></tr></thead><tbody>${jobs
             .map((j) => {
-              const pct = Math.round(100 * (j.progress ?? (j.status === "done" ? 1 : 0)));
-              return `<tr><td>${escapeHtml(j.kind)}</td><td>${jobTag(j.status)}</td><td><div class="bar" role="progressbar" aria-label="${escapeHtml(j.kind)} progress" aria-valuemin="0" aria-valuemax="100" aria-valuenow="${pct}"><div style="width:${pct}%"></div></div></td><td class="small">${escapeHtml(j.error ?? "")}</td></tr>`;
+              const done = j.status === "done" || j.status === "succeeded";
+              const pct = done ? 100 : j.progress_total ? Math.round((100 * j.progress) / j.progress_total) : 0;
+              return `<tr><td>${escapeHtml(j.kind)}</td><td>${jobTag(j.status)}${j.attempts > 1 ? ` <span class="small muted">attempt ${j.attempts} of ${j.max_attempts}</span>` : ""}</td><td><div class="bar" role="progressbar" aria-label="${escapeHtml(j.kind)} progress" aria-valuemin="0" aria-valuemax="100" aria-valuenow="${pct}"><div style="width:${pct}%"></div></div></td><td class="small">${escapeHtml(j.error ?? "")}</td></tr>`;
             })
             .join("")}</tbody></table>`
-        : '<p class="muted">No jobs.</p>';
+        : '<p class="muted">Not processed yet.</p> <button type="button" class="btn btn-small" id="process">Process this capture</button>';
+      box.querySelector("#process")?.addEventListener("click", () =>
+        void postJson(`/api/captures/${id}/process`, {}).then(pollJobs, (err) => (box.innerHTML = banner("error", (err as Error).message))),
+      );
     } catch (err) {
       box.innerHTML = banner("warn", `Job progress is not available: ${(err as Error).message}`);
     }
@@ -155,19 +162,39 @@ export async function capturePage(ctx: StudioCtx, id: number): Promise<void> {
 
 function qualityTable(q: Record<string, unknown> | null): string {
   if (!q) return '<p class="muted">No quality figures yet (tracking has not finished).</p>';
-  return `<table class="data"><tbody>${Object.entries(q)
-    .map(([k, v]) => `<tr><th>${escapeHtml(k.replace(/_/g, " "))}</th><td class="num">${escapeHtml(typeof v === "object" ? JSON.stringify(v) : fmt(v, 3))}</td></tr>`)
-    .join("")}</tbody></table>`;
+  const rows: string[] = [];
+  const walk = (prefix: string, value: unknown, depth: number) => {
+    if (value && typeof value === "object" && !Array.isArray(value) && depth < 2) {
+      for (const [k, v] of Object.entries(value)) walk(prefix ? `${prefix} / ${k}` : k, v, depth + 1);
+      return;
+    }
+    if (value && typeof value === "object") {
+      // per-marker figures: one line each
+      const inner = Object.entries(value as Record<string, unknown>).map(([k, v]) =>
+        `${k}: ${typeof v === "object" ? Object.entries(v as Record<string, unknown>).map(([a, b]) => `${a} ${fmt(b, 3)}`).join(", ") : fmt(v, 3)}`,
+      );
+      rows.push(`<tr><th>${escapeHtml(prefix.replace(/_/g, " "))}</th><td class="small">${inner.map(escapeHtml).join("<br>")}</td></tr>`);
+      return;
+    }
+    rows.push(`<tr><th>${escapeHtml(prefix.replace(/_/g, " "))}</th><td class="num">${escapeHtml(typeof value === "number" ? fmt(value, 3) : String(value))}</td></tr>`);
+  };
+  walk("", q, 0);
+  return `<div class="table-wrap"><table class="data" id="quality-table"><tbody>${rows.join("")}</tbody></table></div>`;
 }
 
 /** Fig. 6b: the frame image with the 17 labelled marker positions drawn over it. */
 async function markerView(ctx: StudioCtx, c: Capture): Promise<void> {
   const box = ctx.main.querySelector<HTMLElement>("#marker-view")!;
-  let tracks: { header: string[]; rows: number[][] };
+  // worker/tracking/io.py: one row per frame and marker: frame,time_s,marker,x,y,seen
+  const frames = new Map<number, { marker: string; x: number; y: number; seen: boolean }[]>();
   try {
-    const text = await (await request(`/api/captures/${c.id}/tracks.csv`)).text();
-    const lines = text.trim().split("\n");
-    tracks = { header: lines[0].split(","), rows: lines.slice(1).map((l) => l.split(",").map(Number)) };
+    const text = await (await request(`/api/captures/${c.id}/files/tracks_csv`)).text();
+    for (const line of text.trim().split("\n").slice(1)) {
+      const [f, , marker, x, y, seen] = line.split(",");
+      const list = frames.get(Number(f)) ?? [];
+      list.push({ marker, x: Number(x), y: Number(y), seen: seen.trim() === "1" });
+      frames.set(Number(f), list);
+    }
   } catch (err) {
     box.innerHTML = banner("info", `Marker tracks are not available yet (${(err as Error).message}).`);
     return;
@@ -183,28 +210,24 @@ async function markerView(ctx: StudioCtx, c: Capture): Promise<void> {
   const input = ctx.main.querySelector<HTMLInputElement>("#frame-n")!;
   const draw = async () => {
     const n = Math.max(0, Math.min(c.n_frames - 1, Number(input.value) || 0));
-    const img = new Image();
-    img.src = `/api/captures/${c.id}/frames/${n}.png`;
-    await img.decode().catch(() => undefined);
-    g.fillStyle = "#000";
+    // the server offers the lossless video only (no browser decodes FFV1): the markers are
+    // drawn as the camera sees them, bright blobs on the dark infrared image (Fig. 6b)
+    g.fillStyle = "#101214";
     g.fillRect(0, 0, c.width, c.height);
-    if (img.naturalWidth) g.drawImage(img, 0, 0);
-    const row = tracks.rows[n];
-    if (!row) return;
     g.font = "11px system-ui";
-    tracks.header.forEach((h, k) => {
-      if (!h.endsWith("_x")) return;
-      const name = h.slice(0, -2);
-      const x = row[k];
-      const y = row[tracks.header.indexOf(`${name}_y`)];
-      g.strokeStyle = "#ffb000";
+    for (const m of frames.get(n) ?? []) {
+      g.fillStyle = "#f4f4f4";
+      g.beginPath();
+      g.arc(m.x, m.y, 3, 0, 2 * Math.PI);
+      g.fill();
+      g.strokeStyle = m.seen ? "#ffb000" : "#ff5a4f"; // red ring: interpolated in a gap
       g.lineWidth = 1.5;
       g.beginPath();
-      g.arc(x, y, 5, 0, 2 * Math.PI);
+      g.arc(m.x, m.y, 6, 0, 2 * Math.PI);
       g.stroke();
       g.fillStyle = "#ffe6a8";
-      g.fillText(name, x + 7, y - 5);
-    });
+      g.fillText(m.marker, m.x + 8, m.y - 6);
+    }
   };
   input.addEventListener("change", () => void draw());
   await draw();
@@ -215,7 +238,7 @@ async function plots(ctx: StudioCtx, c: Capture): Promise<void> {
   const box = ctx.main.querySelector<HTMLElement>("#plots")!;
   let track: FapTrack;
   try {
-    track = fapTrackFromCsv(await (await request(`/api/captures/${c.id}/faps.csv`)).text(), "capture FAPs");
+    track = fapTrackFromCsv(await (await request(`/api/captures/${c.id}/files/faps_csv`)).text(), "capture FAPs");
   } catch (err) {
     box.innerHTML = banner("info", `FAPs are not available yet (${(err as Error).message}).`);
     return;
@@ -224,11 +247,15 @@ async function plots(ctx: StudioCtx, c: Capture): Promise<void> {
     .filter((ch) => [4, 5, 31, 33, 48, 49, 50].includes(ch.fap))
     .map((ch) => ({ label: `FAP ${ch.fap}`, values: ch.values }));
   try {
-    const f0 = await (await request(`/api/captures/${c.id}/f0.csv`)).text();
-    const rows = f0.trim().split("\n").slice(1).map((l) => Number(l.split(",")[2]));
-    series.push({ label: "F0 (Hz)", values: rows });
+    const features = readNpz(await (await request(`/api/captures/${c.id}/files/features_npz`)).arrayBuffer());
+    const f0 = features.get("f0_hz");
+    const voiced = features.get("voiced");
+    // unvoiced frames have no pitch: leave gaps rather than drawing zeros
+    if (f0) series.push({ label: "F0 (Hz)", values: f0.map((v, i) => (voiced && !voiced[i]) || v <= 0 ? NaN : v) });
+    const energy = features.get("energy_db");
+    if (energy) series.push({ label: "Energy (dB)", values: energy });
   } catch {
-    /* F0 not offered: FAPs only */
+    /* features not available: FAPs only */
   }
   box.innerHTML = series.map((s) => linePlot(s.label, s.values, track.fps)).join("");
 }
@@ -328,7 +355,8 @@ async function stimuliPreview(ctx: StudioCtx, segmentId: number): Promise<void> 
   const box = ctx.main.querySelector<HTMLElement>("#stimuli")!;
   let stimuli: StimulusRow[];
   try {
-    stimuli = await getJson<StimulusRow[]>(`/api/segments/${segmentId}/stimuli`);
+    stimuli = (await getJson<{ stimuli: StimulusRow[] }>(`/api/segments/${segmentId}`)).stimuli;
+    if (!stimuli.length) throw new Error("make them with the stimuli job first");
   } catch (err) {
     box.innerHTML = banner(err instanceof ApiError && err.status === 404 ? "info" : "error", `No stimuli for this segment yet (${(err as Error).message}).`);
     return;
@@ -345,12 +373,13 @@ async function stimuliPreview(ctx: StudioCtx, segmentId: number): Promise<void> 
     const byId = (sel: string) => stimuli.find((s) => s.id === Number(box.querySelector<HTMLSelectElement>(sel)!.value))!;
     const l = byId("#pv-left");
     const r = byId("#pv-right");
-    const csv = (s: StimulusRow) => s.csv_url ?? `/api/stimuli/${s.id}.csv`;
+    const track = (s: StimulusRow, side: string) =>
+      getJson<unknown>(s.urls.faps_json ?? `/api/stimuli/${s.id}/faps.json`).then((j) => FapTrack.fromJson(j, side));
     try {
       const [lt, rt, audio] = await Promise.all([
-        request(csv(l)).then((x) => x.text()).then((t) => fapTrackFromCsv(t, "left")),
-        request(csv(r)).then((x) => x.text()).then((t) => fapTrackFromCsv(t, "right")),
-        loadAudio(l.audio_url ?? `/api/stimuli/${l.id}.wav`),
+        track(l, "left"),
+        track(r, "right"),
+        loadAudio(l.urls.audio ?? `/api/stimuli/${l.id}/audio.wav`),
       ]);
       player ??= new TwoHeadPlayer(ctx.main.querySelector<HTMLElement>("#preview-player")!);
       player.load({ left: lt, right: rt, audio });

@@ -101,6 +101,15 @@ function btChart(b: Report["bradley_terry"]["by_block"][number]): string {
     <figcaption class="small muted">Block ${escapeHtml(b.block)}: log-strength (sum to zero) with ${Math.round(100 * 0.95)} % intervals</figcaption></figure>`;
 }
 
+const plural = (n: number, word: string) => `${n} ${word}${n === 1 ? "" : "s"}`;
+
+function exclusionText(e: unknown): string {
+  if (typeof e === "string") return escapeHtml(e);
+  const x = e as { participant?: string; reasons?: { text?: string; rule?: string }[] };
+  const reasons = (x.reasons ?? []).map((r) => r.text ?? r.rule ?? "").filter(Boolean);
+  return `<strong>${escapeHtml(x.participant ?? "?")}</strong>: ${escapeHtml(reasons.join("; ") || JSON.stringify(e))}`;
+}
+
 export async function reportPage(ctx: StudioCtx, id: number): Promise<void> {
   let r: Report;
   try {
@@ -118,7 +127,7 @@ export async function reportPage(ctx: StudioCtx, id: number): Promise<void> {
     <section class="panel"><h2>Downloads</h2><p class="row">${CSV_TABLES.map((t) => `<a class="btn btn-small" download href="/api/studies/${id}/report.csv?table=${t}">${t}.csv</a>`).join("")}
       <a class="btn btn-small" href="/api/studies/${id}/report.html" target="_blank" rel="noopener">Printable HTML</a></p></section>
     <section class="panel"><h2>Counts</h2>
-      <p id="report-counts">${r.counts.ballots} ballots (${r.counts.main} main, ${r.counts.practice} practice, ${r.counts.attention} attention checks) from ${r.counts.participants} participants; ${r.counts.included} included, ${r.counts.excluded} excluded.</p></section>
+      <p id="report-counts">${plural(r.counts.ballots, "ballot")} (${r.counts.main} main, ${r.counts.practice} practice, ${plural(r.counts.attention, "attention check")}) from ${plural(r.counts.participants, "participant")}; ${r.counts.included} included, ${r.counts.excluded} excluded.</p></section>
     <section class="panel"><h2>Confusion matrices</h2>
       <p class="small muted">Row: the condition on the left; column: on the right. Each cell: times the left face was chosen (A) : times the right (B), then one letter per participant. Blue: left preferred; orange: right.</p>
       ${r.confusion.map((c) => `<h3>Block ${escapeHtml(c.block)}</h3><div class="table-wrap">${heatMap(r, c)}</div>`).join("")}</section>
@@ -130,7 +139,7 @@ export async function reportPage(ctx: StudioCtx, id: number): Promise<void> {
       <tbody>${r.ttests
         .map(
           (t) => `<tr><td>${escapeHtml(t.label)}${t.note ? ` <span class="small muted">${escapeHtml(t.note)}</span>` : ""}</td><td class="num">${t.n}</td><td class="num">${fmt(t.mean, 3)}</td><td class="num">${fmt(t.sd, 3)}</td><td class="num">${fmt(t.se, 3)}</td>
-          <td class="num">[${fmt(t.ci_lower, 2)}, ${fmt(t.ci_upper, 2)}]</td><td class="num">${fmt(t.t, 3)}</td><td class="num">${t.df}</td><td class="num">${fmt(t.p, 4)}</td><td class="num">${fmt(t.p_holm, 4)}${t.p_holm !== null && t.p_holm < 0.05 ? " *" : ""}</td></tr>`,
+          <td class="num">[${fmt(t.ci_lower, 2)}, ${fmt(t.ci_upper, 2)}]</td><td class="num">${fmt(t.t, 3)}</td><td class="num">${fmt(t.df)}</td><td class="num">${fmt(t.p, 4)}</td><td class="num">${fmt(t.p_holm, 4)}${t.p_holm !== null && t.p_holm < 0.05 ? " *" : ""}</td></tr>`,
         )
         .join("")}</tbody></table></div></section>
     <section class="panel"><h2>Bradley-Terry scale</h2><div class="grid2">${r.bradley_terry.by_block.map(btChart).join("")}</div></section>
@@ -143,5 +152,5 @@ export async function reportPage(ctx: StudioCtx, id: number): Promise<void> {
       <tbody>${r.participants
         .map((p) => `<tr><td>${escapeHtml(p.participant)}</td><td>${p.included ? '<span class="tag tag-ok">included</span>' : '<span class="tag tag-error">excluded</span>'}</td><td class="num">${p.n_main}</td><td class="num">${p.n_failed_checks}</td><td class="num">${p.n_missing_pairs}</td><td class="num">${fmt(p.median_response_ms, 0)}</td></tr>`)
         .join("")}</tbody></table></div>
-      ${r.excluded.length ? `<h3>Excluded</h3><ul>${r.excluded.map((e) => `<li>${escapeHtml(typeof e === "string" ? e : JSON.stringify(e))}</li>`).join("")}</ul>` : '<p class="muted">Nobody was excluded.</p>'}</section>`;
+      ${r.excluded.length ? `<h3>Excluded</h3><ul>${r.excluded.map((e) => `<li>${exclusionText(e)}</li>`).join("")}</ul>` : '<p class="muted">Nobody was excluded.</p>'}</section>`;
 }

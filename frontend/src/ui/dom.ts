@@ -12,5 +12,5 @@ export function escapeHtml(value: unknown): string {
 export function fmt(value: unknown, digits = 2): string {
   const n = Number(value);
   if (value === null || value === undefined || !Number.isFinite(n)) return "–";
-  return Number.isInteger(n) && digits <= 2 ? String(n) : n.toFixed(digits);
+  return Number.isInteger(n) ? String(n) : n.toFixed(digits);
 }

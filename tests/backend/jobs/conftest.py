@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import uuid
 
-import jobs_test_kinds
 import pytest
-from jobs_helpers import WorkerProcess, make_settings
 from sqlalchemy import create_engine, text
 
 from backend.db import Base, make_engine, make_sessionmaker
 from backend.settings import Settings
+
+from . import jobs_test_kinds
+from .jobs_helpers import Api, WorkerProcess, make_settings
 
 PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 
@@ -89,3 +90,23 @@ def spawn_worker(tmp_path):
     for w in workers:
         if w.proc.poll() is None:
             w.kill()
+
+
+@pytest.fixture(scope="session")
+def synthetic_capture(tmp_path_factory):
+    """A 38 s noise-free synthetic capture (video.mkv + audio.wav), rendered once.
+
+    38 s leaves the head ARX its 30 s of training material outside a 2 s segment and its
+    guard margins (worker.prosody.speech).
+    """
+    from worker.synth import render_capture
+
+    out = tmp_path_factory.mktemp("synth") / "capture"
+    return render_capture(out, seconds=38.0, seed=11, noise=False)
+
+
+@pytest.fixture
+def api(settings, session_factory):
+    client = Api(settings, session_factory)
+    yield client
+    client.close()

@@ -94,8 +94,11 @@ class WorkerProcess:
 
     def wait_ready(self, timeout_s: float = 30.0) -> WorkerProcess:
         """Block until the worker logged that its consumer runs."""
-        wait_for(lambda: "consumer thread(s)" in self.log_text() or self.proc.poll() is not None,
-                 timeout_s=timeout_s, what="the worker to start")
+        wait_for(
+            lambda: "consumer thread(s)" in self.log_text() or self.proc.poll() is not None,
+            timeout_s=timeout_s,
+            what="the worker to start",
+        )
         assert self.proc.poll() is None, self.log_text()
         return self
 
@@ -111,3 +114,46 @@ def wait_for(predicate, *, timeout_s: float, interval_s: float = 0.05, what: str
             return value
         time.sleep(interval_s)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+class Api:
+    """A real app on the test's database, with an admin's and an experimenter's token."""
+
+    def __init__(self, settings: Settings, session_factory) -> None:
+        from datetime import timedelta
+
+        from fastapi.testclient import TestClient
+
+        from backend.app import create_app
+        from backend.auth import service as auth
+        from backend.media import MediaStore
+
+        self.settings = settings
+        self.session_factory = session_factory
+        self.store = MediaStore(settings.media_dir)
+        self.app = create_app(settings)
+        self.client = TestClient(self.app)
+        self.headers = {}
+        with session_factory() as session:
+            for role in ("admin", "experimenter"):
+                user = auth.create_user(
+                    session=session,
+                    email=f"{role}@example.org",
+                    password="correct horse battery",
+                    role=role,
+                    cheap_hash=True,
+                )
+                _, raw = auth.issue_token(
+                    session=session, user=user, kind="api", lifetime=timedelta(hours=1)
+                )
+                self.headers[role] = {"Authorization": f"Bearer {raw}"}
+
+    def count(self, model) -> int:
+        from sqlalchemy import func, select
+
+        with self.session_factory() as session:
+            return session.scalar(select(func.count()).select_from(model))
+
+    def close(self) -> None:
+        self.client.close()
+        self.app.state.engine.dispose()

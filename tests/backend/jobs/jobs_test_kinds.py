@@ -56,8 +56,7 @@ def run_sleep(jc) -> None:
     hold = Path(jc.params["hold_file"]) if "hold_file" in jc.params else None
     jc.progress(0, steps)
     for i in range(steps):
-        time.sleep(float(jc.params.get("hold_step_s", 0.5)) if hold and hold.exists()
-                   else step_s)
+        time.sleep(float(jc.params.get("hold_step_s", 0.5)) if hold and hold.exists() else step_s)
         jc.progress(i + 1, steps)
     _write_result(jc, "slept")
 

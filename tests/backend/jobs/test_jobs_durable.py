@@ -7,16 +7,25 @@ import time
 from datetime import timedelta
 
 import pytest
-from jobs_helpers import flush_redis_db, make_settings, wait_for
-from jobs_test_kinds import TEST_TARGET, job_test_results
 from sqlalchemy import func, select, update
 
 from backend.db import utcnow
 from backend.jobs import service
 from backend.jobs.models import DONE, FAILED, QUEUED, RUNNING, Job
 from backend.jobs.queue import get_queue
-from backend.jobs.runner import JobContext, JobLost, claim, execute_job, make_context, run_inline
+from backend.jobs.runner import (
+    JobContext,
+    JobLost,
+    claim,
+    execute_job,
+    make_context,
+    run_inline,
+    start_worker,
+)
 from backend.jobs.sweep import sweep_once
+
+from .jobs_helpers import flush_redis_db, make_settings, wait_for
+from .jobs_test_kinds import TEST_TARGET, job_test_results
 
 
 def _new_job(session_factory, kind, params=None, *, max_attempts=3, target_id=1):
@@ -154,10 +163,14 @@ def test_sweep_delivers_what_the_queue_never_got(settings, session_factory):
 
 
 @pytest.mark.parametrize(
-    ("database_url", "queue_kind"), [("sqlite", "sqlite"), ("postgresql", "redis")],
-    ids=["sqlite+sqlitehuey", "postgresql+redishuey"], indirect=["database_url"])
+    ("database_url", "queue_kind"),
+    [("sqlite", "sqlite"), ("postgresql", "redis")],
+    ids=["sqlite+sqlitehuey", "postgresql+redishuey"],
+    indirect=["database_url"],
+)
 def test_sigkilled_worker_job_completes_once_after_the_sweep(
-        tmp_path, database_url, engine, session_factory, spawn_worker, queue_kind):
+    tmp_path, database_url, engine, session_factory, spawn_worker, queue_kind
+):
     settings = make_settings(tmp_path, database_url, redis=queue_kind == "redis")
     if queue_kind == "redis":
         flush_redis_db()
@@ -166,9 +179,14 @@ def test_sigkilled_worker_job_completes_once_after_the_sweep(
     hold.touch()
     worker_a = spawn_worker(settings).wait_ready()
     with session_factory() as session:
-        job = service.submit(session=session, settings=settings, kind="test_sleep",
-                             target_type=TEST_TARGET, target_id=1,
-                             params={"steps": 20, "step_s": 0.05, "hold_file": str(hold)})
+        job = service.submit(
+            session=session,
+            settings=settings,
+            kind="test_sleep",
+            target_type=TEST_TARGET,
+            target_id=1,
+            params={"steps": 20, "step_s": 0.05, "hold_file": str(hold)},
+        )
         job_id = job.id
 
     def running_with_progress():
@@ -185,8 +203,11 @@ def test_sigkilled_worker_job_completes_once_after_the_sweep(
     assert _job(session_factory, job_id).status == RUNNING  # the table still says running
     hold.unlink()
 
-    done = wait_for(lambda: (j := _job(session_factory, job_id)).status == DONE and j,
-                    timeout_s=30, what="worker B to finish the job")
+    done = wait_for(
+        lambda: (j := _job(session_factory, job_id)).status == DONE and j,
+        timeout_s=30,
+        what="worker B to finish the job",
+    )
     assert done.attempts == 2
     assert done.worker != first.worker
     assert (done.progress, done.progress_total) == (20, 20)
@@ -197,16 +218,25 @@ def test_sigkilled_worker_job_completes_once_after_the_sweep(
 
 @pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
 def test_sigterm_stops_cleanly_and_hands_the_job_back(
-        tmp_path, database_url, engine, session_factory, spawn_worker):
+    tmp_path, database_url, engine, session_factory, spawn_worker
+):
     settings = make_settings(tmp_path, database_url, redis=False)
     queue = get_queue(settings)
     worker_a = spawn_worker(settings).wait_ready()
     with session_factory() as session:
-        job_id = service.submit(session=session, settings=settings, kind="test_sleep",
-                                target_type=TEST_TARGET, target_id=1,
-                                params={"steps": 10, "step_s": 0.5}).id
-    wait_for(lambda: _job(session_factory, job_id).progress >= 1, timeout_s=20,
-             what="worker A to be mid-job")
+        job_id = service.submit(
+            session=session,
+            settings=settings,
+            kind="test_sleep",
+            target_type=TEST_TARGET,
+            target_id=1,
+            params={"steps": 10, "step_s": 0.5},
+        ).id
+    wait_for(
+        lambda: _job(session_factory, job_id).progress >= 1,
+        timeout_s=20,
+        what="worker A to be mid-job",
+    )
     t0 = time.monotonic()
     worker_a.signal(signal.SIGTERM)
     assert worker_a.proc.wait(10) == 0, worker_a.log_text()
@@ -217,8 +247,9 @@ def test_sigterm_stops_cleanly_and_hands_the_job_back(
     assert queue.pending() == 1  # and delivered again at once
     wctx = make_context(settings, session_factory=session_factory, with_queue=False)
     with session_factory() as session:  # the next worker need not wait 5 s
-        session.execute(update(Job).where(Job.id == job_id).values(params={"steps": 2,
-                                                                           "step_s": 0.01}))
+        session.execute(
+            update(Job).where(Job.id == job_id).values(params={"steps": 2, "step_s": 0.01})
+        )
         session.commit()
     assert execute_job(wctx, job_id) == "done"
     job = _job(session_factory, job_id)
@@ -230,7 +261,8 @@ def test_sigterm_stops_cleanly_and_hands_the_job_back(
 def test_counts_stay_exact_under_concurrent_workers(
     tmp_path, database_url, engine, session_factory, spawn_worker
 ):
-    """Two workers with two threads each, 12 jobs delivered twice each: 12 result rows."""
+    """Two workers (a process and this one) with two threads each, 12 jobs delivered twice
+    each: 12 result rows."""
     settings = make_settings(tmp_path, database_url, redis=False)
     with session_factory() as session:
         ids = [
@@ -244,18 +276,21 @@ def test_counts_stay_exact_under_concurrent_workers(
             for i in range(12)
         ]
         session.commit()
-    service.deliver(settings=settings, job_ids=ids + ids)
-    workers = [spawn_worker(settings), spawn_worker(settings)]
-    wait_for(
-        lambda: all(_job(session_factory, i).status == DONE for i in ids),
-        timeout_s=40,
-        what="all jobs done",
-    )
+    other = spawn_worker(settings).wait_ready()
+    here = start_worker(settings, concurrency=2, session_factory=session_factory)
+    try:
+        service.deliver(settings=settings, job_ids=ids + ids)
+        wait_for(
+            lambda: all(_job(session_factory, i).status == DONE for i in ids),
+            timeout_s=40,
+            what="all jobs done",
+        )
+    finally:
+        here.stop()
     with session_factory() as session:
         n = session.scalar(select(func.count()).select_from(job_test_results))
         per_job = session.execute(
             select(job_test_results.c.job_id, func.count()).group_by(job_test_results.c.job_id)
         ).all()
     assert n == 12 and all(c == 1 for _, c in per_job)
-    for w in workers:
-        assert w.stop() == 0
+    assert other.stop() == 0
