@@ -52,7 +52,7 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
                   description="Visual prosody studies: captures, stimuli, pairwise studies, "
                   "the participant protocol and reports.")
     app.state.settings = settings
-    app.state.engine = make_engine(settings.resolved_database_url)
+    app.state.engine = make_engine(settings.resolved_database_url, **_pool_options(settings))
     app.state.sessionmaker = make_sessionmaker(app.state.engine)
     app.state.rate_limiter = RateLimiter(settings.redis_url,
                                          enabled=settings.rate_limits_enabled)
@@ -76,6 +76,27 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
 
     _mount_frontend(app, frontend_dist or FRONTEND_DIST)
     return app
+
+
+# Sync routes run on anyio's threadpool of 40 threads, so at most ~40 requests of a process
+# hold a connection at once. A pool of 20 + 20 overflow closes every overflow connection on
+# check-in: under sustained load each request beyond the 20th opened a new PostgreSQL
+# connection (a backend fork, ~5 ms), which dominated the participant path in the py-spy
+# profile (docs/deploy.md, "Measured"). 40 kept open, a few overflow for the async routes.
+# No pre-ping: it is one more round trip per checkout (two per participant request: 40 % of
+# the API's busy time in the profile). A connection that died (PostgreSQL restarted) fails
+# its request with a 503 instead (backend/errors.py), SQLAlchemy then invalidates the whole
+# pool, and the client's retry gets a fresh connection (tests/load/test_faults.py).
+THREADPOOL_THREADS = 40
+POOL_OVERFLOW = 8
+POOL_RECYCLE_S = 900  # idle connections dropped by a firewall or proxy are renewed
+
+
+def _pool_options(settings: Settings) -> dict:
+    if settings.resolved_database_url.startswith("sqlite"):
+        return {}
+    return {"pool_size": THREADPOOL_THREADS, "max_overflow": POOL_OVERFLOW,
+            "pool_pre_ping": False, "pool_recycle": POOL_RECYCLE_S}
 
 
 class SecurityHeaders:

@@ -8,10 +8,22 @@ responses with the status of the exception's class. :class:`~worker.errors.Vispr
 
 from __future__ import annotations
 
+import errno
+import logging
+
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from sqlalchemy import exc as sa_exc
 
 from worker.errors import VisproError
+
+log = logging.getLogger(__name__)
+
+# A client (the participant page's retry queue, the load generator) waits this long before it
+# tries again after a 503; a PostgreSQL restart takes a few seconds.
+RETRY_AFTER_S = 2
+STORAGE_FULL = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+STORAGE_READ_ONLY = frozenset({errno.EROFS, errno.EACCES, errno.EPERM})
 
 
 class DomainError(Exception):
@@ -115,3 +127,54 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(VisproError)
     async def _vispro_error(_request: Request, exc: VisproError) -> JSONResponse:
         return _response(422, "invalid", str(exc))
+
+    # The database went away (restart, failover, network): a clear 503 at once, never a 500
+    # or a hang; the pool's pre-ping reconnects on the next request once it is back.
+    for db_error in (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.TimeoutError,
+                     sa_exc.DisconnectionError):
+        app.add_exception_handler(db_error, _database_unavailable)
+    app.add_exception_handler(sa_exc.DBAPIError, _dbapi_error)
+    app.add_exception_handler(OSError, _storage_error)
+
+
+def database_unavailable_response() -> JSONResponse:
+    resp = _response(503, "database_unavailable",
+                     f"the database is unavailable at the moment; nothing was changed by this "
+                     f"request: retry in {RETRY_AFTER_S} s")
+    resp.headers["Retry-After"] = str(RETRY_AFTER_S)
+    return resp
+
+
+async def _database_unavailable(request: Request, exc: Exception) -> JSONResponse:
+    log.warning("database unavailable during %s %s: %s", request.method, request.url.path,
+                str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    return database_unavailable_response()
+
+
+async def _dbapi_error(request: Request, exc: sa_exc.DBAPIError) -> JSONResponse:
+    """Other DBAPI errors: a 503 only when the connection was lost, else a real bug (500)."""
+    if exc.connection_invalidated:
+        return await _database_unavailable(request, exc)
+    raise exc
+
+
+async def _storage_error(request: Request, exc: OSError) -> JSONResponse:
+    """The media store is full or read-only: refuse clearly (507/503), never a bare 500.
+
+    Uploads write through temporary files that their handlers remove on any error, so
+    nothing partial stays behind and the existing media are untouched.
+    """
+    if exc.errno in STORAGE_FULL:
+        log.error("media store full during %s %s: %s", request.method, request.url.path, exc)
+        return _response(507, "storage_full",
+                         "the media store is full; nothing was stored. Ask the administrator "
+                         "to free space, then retry the upload")
+    if exc.errno in STORAGE_READ_ONLY:
+        log.error("media store not writable during %s %s: %s", request.method,
+                  request.url.path, exc)
+        resp = _response(503, "storage_read_only",
+                         "the media store is read-only at the moment; nothing was stored. "
+                         "Retry the upload later")
+        resp.headers["Retry-After"] = "60"
+        return resp
+    raise exc

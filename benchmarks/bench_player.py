@@ -77,7 +77,13 @@ def run_preview(page, base: str, *, seconds: float) -> dict:
         "() => document.querySelector('#status').textContent === 'Ended'",
         timeout=int(seconds * 1000 * 3 + 10000),
     )
-    return page.evaluate("window.__vispro_stats")
+    return {**page.evaluate("window.__vispro_stats"), "canvas_px": _canvas(page)}
+
+
+def _canvas(page) -> list[int]:
+    return page.evaluate(
+        "(() => { const c = document.querySelector('canvas'); return [c.width, c.height]; })()"
+    )
 
 
 def run_study(page, url: str, *, trials: int) -> list[dict]:
@@ -93,7 +99,7 @@ def run_study(page, url: str, *, trials: int) -> list[dict]:
         time.sleep(0.3)
         page.click("#play")
         page.wait_for_selector("#choose-left:not([disabled])", timeout=120_000)
-        out.append(page.evaluate("window.__vispro_stats"))
+        out.append({**page.evaluate("window.__vispro_stats"), "canvas_px": _canvas(page)})
         page.click("#choose-left")
     return out
 
@@ -119,10 +125,6 @@ def main() -> int:
                 runs = [run_preview(page, base, seconds=args.seconds) for _ in range(args.runs)]
             else:
                 runs = run_study(page, args.study_url, trials=args.runs)
-            canvas = page.evaluate(
-                "(() => { const c = document.querySelector('canvas');"
-                " return [c.width, c.height]; })()"
-            )
             browser.close()
     finally:
         if server is not None:
@@ -130,7 +132,7 @@ def main() -> int:
 
     summary = {
         "mode": "study" if args.study_url else "preview",
-        "canvas_px": canvas,
+        "canvas_px": runs[0]["canvas_px"],
         "runs": len(runs),
         "fps_median": statistics.median(r["fps"] for r in runs),
         "fps_min": min(r["fps"] for r in runs),

@@ -11,6 +11,7 @@ to one CPU and the BLAS/OpenMP/OpenCV thread pools set to one thread:
 - fps of decoding alone (worker.capture.iter_grid_frames, frames discarded);
 - fps of the whole tracking pipeline (decode + segment + label + track + fill) per method,
   the ratio pipeline/decode, and the per-frame cost of tracking itself (pipeline - decode);
+- fps of tracking alone on the first 30 s decoded into memory beforehand;
 - peak memory (ru_maxrss of a fresh subprocess) of the fast method on this capture and, with
   ``--long``, on a 10-minute capture (rendered once, which takes several minutes).
 """
@@ -19,8 +20,7 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-             "NUMEXPR_NUM_THREADS"):
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
     os.environ[_var] = "1"  # before numpy is imported: one core means one BLAS thread
 
 import argparse  # noqa: E402
@@ -87,6 +87,22 @@ def time_pipeline(video: Path, method: str):
     return tracks, time.perf_counter() - t, time.process_time() - c
 
 
+def time_in_memory(video: Path, method: str, n_frames: int) -> tuple[int, float, float]:
+    """Tracking alone: the first ``n_frames`` frames decoded beforehand, then tracked."""
+    from worker.capture import iter_grid_frames
+    from worker.tracking import track_frames
+
+    frames = []
+    for i, f in iter_grid_frames(video):
+        if i >= n_frames:
+            break
+        frames.append((i, f))
+    t = time.perf_counter()
+    c = time.process_time()
+    track_frames(frames, method=method)
+    return len(frames), time.perf_counter() - t, time.process_time() - c
+
+
 def peak_memory_mb(video: Path, method: str = "fast") -> float:
     """ru_maxrss of a fresh interpreter that tracks ``video`` (MiB)."""
     code = (
@@ -98,21 +114,32 @@ def peak_memory_mb(video: Path, method: str = "fast") -> float:
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
     )
     env = dict(os.environ)
-    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
-                         text=True, env=env)
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env
+    )
     return int(out.stdout.strip().splitlines()[-1]) / 1024.0  # Linux reports KiB
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench_tracking", description=__doc__.split("\n")[0])
-    parser.add_argument("--seconds", type=float, default=120.0,
-                        help="length of the benchmark capture (default 120)")
-    parser.add_argument("--long", action="store_true",
-                        help="also measure peak memory on a 10-minute capture")
+    parser.add_argument(
+        "--seconds", type=float, default=120.0, help="length of the benchmark capture (default 120)"
+    )
+    parser.add_argument(
+        "--long", action="store_true", help="also measure peak memory on a 10-minute capture"
+    )
     parser.add_argument("--methods", default="fast,thesis")
-    parser.add_argument("--work", default=os.path.join(tempfile.gettempdir(),
-                                                       "vispro_bench_tracking"),
-                        help="where captures are rendered and reused")
+    parser.add_argument(
+        "--in-memory-frames",
+        type=int,
+        default=900,
+        help="frames held in memory for the tracking-alone figure (900 = 30 s, about 280 MB)",
+    )
+    parser.add_argument(
+        "--work",
+        default=os.path.join(tempfile.gettempdir(), "vispro_bench_tracking"),
+        help="where captures are rendered and reused",
+    )
     args = parser.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -125,16 +152,24 @@ def main(argv: list[str] | None = None) -> int:
     # wall-clock figures suffer when other processes share the core; CPU-time figures
     # (this process's own seconds on its one core) are what the core can do
     n, dt, dc = time_decode(video)
-    print(f"decode alone:        {n / dt:8.0f} fps wall, {n / dc:8.0f} fps CPU "
-          f"({n} frames)")
+    print(f"decode alone:        {n / dt:8.0f} fps wall, {n / dc:8.0f} fps CPU ({n} frames)")
     for method in [m.strip() for m in args.methods.split(",") if m.strip()]:
         tracks, t_pipe, c_pipe = time_pipeline(video, method)
         k = tracks.n_frames
         track_ms = 1e3 * (c_pipe - dc) / k
-        print(f"pipeline {method:>6}:     {k / t_pipe:8.0f} fps wall, {k / c_pipe:8.0f} fps CPU "
-              f"(pipeline/decode {dc / c_pipe:.2f}); tracking itself {track_ms:.3f} ms/frame "
-              f"CPU = {1e3 / max(track_ms, 1e-9):.0f} fps; full-frame detections "
-              f"{tracks.quality.full_frame_detections}", flush=True)
+        print(
+            f"pipeline {method:>6}:     {k / t_pipe:8.0f} fps wall, {k / c_pipe:8.0f} fps CPU "
+            f"(pipeline/decode {dc / c_pipe:.2f}); tracking itself {track_ms:.3f} ms/frame "
+            f"CPU = {1e3 / max(track_ms, 1e-9):.0f} fps; full-frame detections "
+            f"{tracks.quality.full_frame_detections}",
+            flush=True,
+        )
+        k, tw, tc = time_in_memory(video, method, args.in_memory_frames)
+        print(
+            f"tracking alone {method:>6}: {k / tw:8.0f} fps wall, {k / tc:8.0f} fps CPU "
+            f"(first {k} frames decoded beforehand, neutral-pose labelling included)",
+            flush=True,
+        )
 
     mem = peak_memory_mb(video)
     print(f"peak memory, fast, {args.seconds:g} s capture: {mem:7.1f} MiB")
@@ -143,8 +178,10 @@ def main(argv: list[str] | None = None) -> int:
         mem_long = peak_memory_mb(long_cap / "video.mkv")
         n_long = 18000
         arrays_mb = n_long * 17 * (2 * 8 + 1) / 2**20  # positions float64 + seen bool
-        print(f"peak memory, fast, 600 s capture: {mem_long:7.1f} MiB "
-              f"(of which the (n,17,2) and (n,17) arrays: {arrays_mb:.1f} MiB)")
+        print(
+            f"peak memory, fast, 600 s capture: {mem_long:7.1f} MiB "
+            f"(of which the (n,17,2) and (n,17) arrays: {arrays_mb:.1f} MiB)"
+        )
     return 0
 
 

@@ -80,8 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="1,2,3")
     parser.add_argument("--seconds", type=float, default=120.0)
     parser.add_argument("--methods", default="fast,thesis")
-    parser.add_argument("--work", default=os.path.join(tempfile.gettempdir(),
-                                                       "vispro_eval_tracking"))
+    parser.add_argument(
+        "--work", default=os.path.join(tempfile.gettempdir(), "vispro_eval_tracking")
+    )
     args = parser.parse_args(argv)
 
     from worker.synth import load_truth
@@ -92,9 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     methods = [s.strip() for s in args.methods.split(",") if s.strip()]
     pooled: dict[str, list[dict]] = {m: [] for m in methods}
-    head = (f"{'seed':>5} {'method':>7} {'label acc':>10} {'lab.err':>8} {'swaps':>6} "
-            f"{'rms px':>8} {'p99 px':>8} {'max px':>8} {'seen&occl':>10} {'missed':>7} "
-            f"{'spurious':>9} {'s':>6}")
+    head = (
+        f"{'seed':>5} {'method':>7} {'label acc':>10} {'lab.err':>8} {'swaps':>6} "
+        f"{'rms px':>8} {'p99 px':>8} {'max px':>8} {'seen&occl':>10} {'missed':>7} "
+        f"{'spurious':>9} {'s':>6}"
+    )
     print(head)
     for seed in seeds:
         cap = capture_for(work, seed, args.seconds)
@@ -105,21 +108,26 @@ def main(argv: list[str] | None = None) -> int:
             s = score(tracks, truth)
             s["seconds"] = time.perf_counter() - t
             pooled[method].append(s)
-            print(f"{seed:>5} {method:>7} {s['label_accuracy']:>10.5f} "
-                  f"{s['label_errors_seen']:>8d} {s['swaps_detected']:>6d} "
-                  f"{s['rms_seen_px']:>8.4f} {s['p99_seen_px']:>8.4f} {s['max_seen_px']:>8.3f} "
-                  f"{s['seen_but_occluded']:>10d} {s['visible_but_missed']:>7d} "
-                  f"{s['spurious_rejected']:>9d} {s['seconds']:>6.1f}", flush=True)
+            print(
+                f"{seed:>5} {method:>7} {s['label_accuracy']:>10.5f} "
+                f"{s['label_errors_seen']:>8d} {s['swaps_detected']:>6d} "
+                f"{s['rms_seen_px']:>8.4f} {s['p99_seen_px']:>8.4f} {s['max_seen_px']:>8.3f} "
+                f"{s['seen_but_occluded']:>10d} {s['visible_but_missed']:>7d} "
+                f"{s['spurious_rejected']:>9d} {s['seconds']:>6.1f}",
+                flush=True,
+            )
     for method, rows in pooled.items():
         if not rows:
             continue
         frames = sum(r["frames"] for r in rows)
         acc = sum(r["label_accuracy"] * r["frames"] for r in rows) / frames
         rms = np.sqrt(sum(r["rms_seen_px"] ** 2 * r["frames"] for r in rows) / frames)
-        print(f"pooled {method}: label accuracy {acc:.5f}, label errors on seen "
-              f"{sum(r['label_errors_seen'] for r in rows)}, swaps detected "
-              f"{sum(r['swaps_detected'] for r in rows)}, RMS seen {rms:.4f} px, max "
-              f"{max(r['max_seen_px'] for r in rows):.3f} px over {frames} frames")
+        print(
+            f"pooled {method}: label accuracy {acc:.5f}, label errors on seen "
+            f"{sum(r['label_errors_seen'] for r in rows)}, swaps detected "
+            f"{sum(r['swaps_detected'] for r in rows)}, RMS seen {rms:.4f} px, max "
+            f"{max(r['max_seen_px'] for r in rows):.3f} px over {frames} frames"
+        )
     return 0
 
 

@@ -11,7 +11,10 @@ acknowledged ballots so a caller can check the database: every one stored exactl
 Loopback only, bounded in participants and time::
 
     .venv/bin/python benchmarks/load_participants.py --base-url http://127.0.0.1:8100 \
-        --slug demo --participants 500 --concurrency 500 --time-limit 300
+        --slug demo --participants 500 --concurrency 500 --time-limit 300 --think-s 2
+
+``--think-s`` is the mean pause before each answer (uniform in 0.5x..1.5x): a real
+participant watches two heads for seconds per trial; 0 measures the server at saturation.
 """
 
 from __future__ import annotations
@@ -26,8 +29,12 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
 
-import httpx
 import numpy as np
+
+try:  # run as a script (benchmarks/ on sys.path) or imported as benchmarks.load_participants
+    from load_http import HttpError, HttpPool
+except ImportError:  # pragma: no cover
+    from benchmarks.load_http import HttpError, HttpPool
 
 LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}
 
@@ -36,11 +43,14 @@ LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}
 class LoadResult:
     started: int = 0
     completed: int = 0
-    acked: set[tuple[str, int]] = field(default_factory=set)
+    acked: dict[tuple[str, int], str] = field(default_factory=dict)  # -> acknowledged choice
     latencies: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
     errors: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     retries: int = 0
     wall_s: float = 0.0
+    statuses: dict[str, dict[int, int]] = field(
+        default_factory=lambda: defaultdict(lambda: defaultdict(int))
+    )
 
     def summary(self) -> dict:
         endpoints = {}
@@ -60,6 +70,7 @@ class LoadResult:
             "sessions_per_s": round(self.completed / self.wall_s, 2) if self.wall_s else 0.0,
             "ballots_per_s": round(len(self.acked) / self.wall_s, 1) if self.wall_s else 0.0,
             "retries": self.retries,
+            "statuses": {k: dict(sorted(v.items())) for k, v in sorted(self.statuses.items())},
             "errors": dict(self.errors),
             "endpoints": endpoints,
         }
@@ -89,11 +100,12 @@ async def _request(client, result, name, method, url, *, deadline, retry=True, *
         t0 = time.perf_counter()
         try:
             resp = await client.request(method, url, **kwargs)
-        except httpx.HTTPError as exc:
+        except HttpError as exc:
             result.errors[f"{name}: {type(exc).__name__}"] += 1
             resp = None
         else:
             result.latencies[name].append(time.perf_counter() - t0)
+            result.statuses[name][resp.status_code] += 1
             if resp.status_code < 500:
                 return resp
             result.errors[f"{name}: HTTP {resp.status_code}"] += 1
@@ -104,14 +116,16 @@ async def _request(client, result, name, method, url, *, deadline, retry=True, *
         delay = min(delay * 2, 2.0)
 
 
-async def _participant(client, result, slug, index, deadline, rng) -> None:
+async def _participant(
+    client, result, slug, index, deadline, rng, think_s=0.0, id_prefix="load"
+) -> None:
     resp = await _request(
         client,
         result,
         "POST sessions",
         "POST",
         f"/api/studies/{slug}/sessions",
-        json={"external_id": f"load-{index}"},
+        json={"external_id": f"{id_prefix}-{index}"},
         deadline=deadline,
     )
     if resp is None or resp.status_code not in (200, 201):
@@ -140,13 +154,19 @@ async def _participant(client, result, slug, index, deadline, rng) -> None:
             if url not in fetched:
                 fetched.add(url)
                 await _request(client, result, "GET media", "GET", url, deadline=deadline)
+        if think_s > 0:
+            await asyncio.sleep(think_s * rng.uniform(0.5, 1.5))
         ballot = {
             "trial_index": trial_index,
             "choice": rng.choice(("left", "right")),
             "response_ms": int(rng.uniform(800, 4000)),
             "plays": 1,
-            "drift_ms_p50": round(rng.uniform(0, 5), 2),
-            "drift_ms_p99": round(rng.uniform(5, 20), 2),
+            "drift": {
+                "mean_ms": round(rng.uniform(0, 5), 2),
+                "max_ms": round(rng.uniform(5, 20), 2),
+                "samples": 300,
+                "dropped_frames": rng.randrange(3),
+            },
         }
         resp = await _request(
             client,
@@ -158,7 +178,7 @@ async def _participant(client, result, slug, index, deadline, rng) -> None:
             deadline=deadline,
         )
         if resp is not None and resp.status_code in (200, 201):
-            result.acked.add((token, trial_index))
+            result.acked[(token, trial_index)] = ballot["choice"]
         else:
             code = None if resp is None else resp.status_code
             result.errors[f"ballot not acknowledged ({code})"] += 1
@@ -182,26 +202,38 @@ async def run_load(
     concurrency: int,
     time_limit_s: float = 300.0,
     seed: int = 0,
+    think_s: float = 0.0,
+    id_prefix: str = "load",
 ) -> LoadResult:
-    host = urlparse(base_url).hostname or ""
+    parsed = urlparse(base_url)
+    host = parsed.hostname or ""
     if host not in LOOPBACK and not host.startswith("127."):
         raise SystemExit(f"refusing to load {host}: the load generator targets loopback only")
     result = LoadResult()
-    limits = httpx.Limits(max_connections=concurrency, max_keepalive_connections=concurrency)
     sem = asyncio.Semaphore(concurrency)
     deadline = time.monotonic() + time_limit_s
-    async with httpx.AsyncClient(base_url=base_url, limits=limits, timeout=30.0) as client:
+    client = HttpPool(host, parsed.port or 80, max_connections=concurrency, timeout_s=30.0)
+    try:
 
         async def one(i: int) -> None:
             async with sem:
                 if time.monotonic() < deadline:
                     await _participant(
-                        client, result, slug, i, deadline, random.Random(seed * 1_000_003 + i)
+                        client,
+                        result,
+                        slug,
+                        i,
+                        deadline,
+                        random.Random(seed * 1_000_003 + i),
+                        think_s=think_s,
+                        id_prefix=id_prefix,
                     )
 
         t0 = time.perf_counter()
         await asyncio.gather(*(one(i) for i in range(participants)))
         result.wall_s = time.perf_counter() - t0
+    finally:
+        await client.aclose()
     return result
 
 
@@ -213,6 +245,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--concurrency", type=int, default=200)
     parser.add_argument("--time-limit", type=float, default=300.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--think-s",
+        type=float,
+        default=0.0,
+        help="mean pause before each answer, seconds (0: saturation)",
+    )
     args = parser.parse_args(argv)
     result = asyncio.run(
         run_load(
@@ -222,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
             concurrency=args.concurrency,
             time_limit_s=args.time_limit,
             seed=args.seed,
+            think_s=args.think_s,
         )
     )
     print(json.dumps(result.summary(), indent=2))

@@ -8,6 +8,10 @@ sharing one media directory. Used by the load and fault tests and by hand::
     .venv/bin/python scripts/scaled.py up --api-processes 2 --workers 1 --port 8100
     .venv/bin/python scripts/scaled.py down --data-dir /tmp/vispro-scaled
 
+``--pg-server-url`` and ``--redis-url`` point it at other servers (the fault tests start a
+private PostgreSQL and Redis that they may restart; the machine's shared ones are never
+touched beyond the one database and Redis db number given here).
+
 Each process runs in its own process group, so ``down`` (or :meth:`Scaled.stop`) also ends
 the children that uvicorn and the Huey consumer start.
 """
@@ -27,27 +31,39 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = ROOT / ".venv" / "bin"
-PG_ADMIN_URL = "postgresql://postgres@127.0.0.1:5432/postgres"
+PG_SERVER_URL = "postgresql://postgres@127.0.0.1:5432"  # this machine's PostgreSQL
+REDIS_URL = "redis://127.0.0.1:6379/5"
 
 
-def _psql(sql: str) -> None:
+def _psql(server_url: str, sql: str) -> None:
     subprocess.run(
-        ["psql", PG_ADMIN_URL, "-v", "ON_ERROR_STOP=1", "-qc", sql],
+        ["psql", f"{server_url.rstrip('/')}/postgres", "-v", "ON_ERROR_STOP=1", "-qc", sql],
         check=True,
         stdout=subprocess.DEVNULL,
     )
 
 
-def create_database(name: str, *, fresh: bool = True) -> str:
-    """Create (or recreate) a PostgreSQL database on this machine; return its SQLAlchemy URL."""
+def database_url(server_url: str, name: str) -> str:
+    """The SQLAlchemy (psycopg 3) URL of database ``name`` on ``server_url``."""
+    base = server_url.rstrip("/").replace("postgresql://", "postgresql+psycopg://", 1)
+    return f"{base}/{name}"
+
+
+def create_database(name: str, *, fresh: bool = True, server_url: str = PG_SERVER_URL) -> str:
+    """Create (or recreate) a PostgreSQL database; return its SQLAlchemy URL."""
     if fresh:
-        _psql(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        _psql(server_url, f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
     try:
-        _psql(f'CREATE DATABASE "{name}"')
+        _psql(server_url, f'CREATE DATABASE "{name}"')
     except subprocess.CalledProcessError:
         if fresh:
             raise
-    return f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+    return database_url(server_url, name)
+
+
+def flush_redis(url: str) -> None:
+    """Empty the one Redis database of ``url`` (its db number), nothing else."""
+    subprocess.run(["redis-cli", "-u", url, "flushdb"], check=True, stdout=subprocess.DEVNULL)
 
 
 @dataclass
@@ -57,8 +73,9 @@ class Scaled:
     api_processes: int = 2
     workers: int = 1
     database: str = "vispro_scaled"
-    redis_db: int = 5
+    redis_url: str = REDIS_URL
     fresh: bool = True
+    pg_server_url: str = PG_SERVER_URL
     extra_env: dict[str, str] = field(default_factory=dict)
     procs: list[subprocess.Popen] = field(default_factory=list)
 
@@ -66,32 +83,33 @@ class Scaled:
     def base_url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
+    @property
+    def database_url(self) -> str:
+        return database_url(self.pg_server_url, self.database)
+
     def env(self) -> dict[str, str]:
         env = dict(os.environ)
         env.update(
             VISPRO_ENVIRONMENT="development",
             VISPRO_DATA_DIR=str(self.data_dir),
-            DATABASE_URL=f"postgresql+psycopg://postgres@127.0.0.1:5432/{self.database}",
-            REDIS_URL=f"redis://127.0.0.1:6379/{self.redis_db}",
+            DATABASE_URL=self.database_url,
+            REDIS_URL=self.redis_url,
         )
         env.update(self.extra_env)
         return env
 
     def start(self, *, timeout_s: float = 60.0) -> Scaled:
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        create_database(self.database, fresh=self.fresh)
+        create_database(self.database, fresh=self.fresh, server_url=self.pg_server_url)
         if self.fresh:
-            subprocess.run(
-                ["redis-cli", "-n", str(self.redis_db), "flushdb"],
-                check=True,
-                stdout=subprocess.DEVNULL,
-            )
+            flush_redis(self.redis_url)
         env = self.env()
         subprocess.run(
             [str(VENV_BIN / "vispro"), "migrate", "--data-dir", str(self.data_dir)],
             check=True,
             env=env,
             cwd=ROOT,
+            stdout=subprocess.DEVNULL,
         )
         self.start_api(env)
         for _ in range(self.workers):
@@ -123,6 +141,7 @@ class Scaled:
                 "--no-access-log",
                 "--log-level",
                 "warning",
+                "--proxy-headers",  # X-Forwarded-Proto from the proxy: Secure cookies
             ],
             env or self.env(),
             "api",
@@ -149,22 +168,32 @@ class Scaled:
             f"within {timeout_s:.0f} s; see {self.data_dir}/api-*.log"
         )
 
+    @property
+    def api_procs(self) -> list[subprocess.Popen]:
+        return [p for p in self.procs if "uvicorn" in p.args[0]]
+
+    @property
+    def worker_procs(self) -> list[subprocess.Popen]:
+        return [p for p in self.procs if p.args[1:2] == ["worker"]]
+
     def kill(self, proc: subprocess.Popen, sig: int = signal.SIGKILL) -> None:
         try:
             os.killpg(proc.pid, sig)
         except ProcessLookupError:
             pass
         proc.wait(timeout=30)
+        if proc in self.procs:
+            self.procs.remove(proc)
 
     def stop(self) -> None:
-        for proc in self.procs:
+        for proc in list(self.procs):
             if proc.poll() is None:
                 try:
                     os.killpg(proc.pid, signal.SIGTERM)
                 except ProcessLookupError:
                     continue
         deadline = time.monotonic() + 15
-        for proc in self.procs:
+        for proc in list(self.procs):
             try:
                 proc.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -191,11 +220,25 @@ def main(argv: list[str] | None = None) -> int:
     up.add_argument("--api-processes", type=int, default=2)
     up.add_argument("--workers", type=int, default=1)
     up.add_argument("--database", default="vispro_scaled")
+    up.add_argument(
+        "--pg-server-url",
+        default=PG_SERVER_URL,
+        help="PostgreSQL server (the database is created on it)",
+    )
+    up.add_argument("--redis-url", default=REDIS_URL, help="Redis URL with its db number")
     down = sub.add_parser("down")
     down.add_argument("--data-dir", type=Path, default=Path("/tmp/vispro-scaled"))
     args = parser.parse_args(argv)
     if args.cmd == "up":
-        s = Scaled(args.data_dir, args.port, args.api_processes, args.workers, args.database)
+        s = Scaled(
+            args.data_dir,
+            port=args.port,
+            api_processes=args.api_processes,
+            workers=args.workers,
+            database=args.database,
+            redis_url=args.redis_url,
+            pg_server_url=args.pg_server_url,
+        )
         s.start()
         print(f"vispro scaled set-up on {s.base_url} (pids in {args.data_dir}/pids.json)")
         return 0

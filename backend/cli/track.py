@@ -20,9 +20,13 @@ def register(subparsers) -> None:
     )
     p.add_argument("video", help="capture video (e.g. video.mkv)")
     p.add_argument("--out", required=True, help="tracks CSV to write")
-    p.add_argument("--method", choices=("fast", "thesis"), default="fast",
-                   help="segmentation: windowed sub-pixel (fast, default) or the thesis's "
-                   "density windows (reference)")
+    p.add_argument(
+        "--method",
+        choices=("fast", "thesis"),
+        default="fast",
+        help="segmentation: windowed sub-pixel (fast, default) or the thesis's "
+        "density windows (reference)",
+    )
     p.add_argument("--fps", type=float, default=30.0, help="frame grid rate (default 30)")
     p.add_argument("--quality", help="also write the quality report as JSON here")
     p.set_defaults(func=run)

@@ -157,3 +157,19 @@ describe("the shader's formula equals the CPU reference", () => {
     }
   });
 });
+
+describe("the eyebrow strips ride on the skin", () => {
+  it("rise with their own side's brow FAPs and only with those", () => {
+    const [start, end] = model.eyebrowRange;
+    expect(end - start).toBe(68);
+    const pos = model.geometry.getAttribute("position");
+    for (let v = start; v < end; v++) {
+      const left = pos.getX(v) > 0;
+      const up = moved(v, left ? { 31: 200, 33: 200, 35: 200 } : { 32: 200, 34: 200, 36: 200 })[1];
+      const other = moved(v, left ? { 32: 200, 34: 200, 36: 200 } : { 31: 200, 33: 200, 35: 200 })[1];
+      expect(up).toBeGreaterThan(0.5 * (200 * model.fapu.ENS0) / 1024);
+      expect(up).toBeLessThanOrEqual((200 * model.fapu.ENS0) / 1024 + 1e-9);
+      expect(other).toBe(0);
+    }
+  });
+});

@@ -68,10 +68,14 @@ def _good_lines():
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda r: [r[0].replace(",seen", "")] + [x.rsplit(",", 1)[0] for x in r[1:]],
-         "line 1: missing column.* seen"),
-        (lambda r: r[:3] + [r[3].replace("frame_bottom_left", "ear_left")] + r[4:],
-         "line 4: unknown marker 'ear_left'"),
+        (
+            lambda r: [r[0].replace(",seen", "")] + [x.rsplit(",", 1)[0] for x in r[1:]],
+            "line 1: missing column.* seen",
+        ),
+        (
+            lambda r: r[:3] + [r[3].replace("frame_bottom_left", "ear_left")] + r[4:],
+            "line 4: unknown marker 'ear_left'",
+        ),
         (lambda r: r[:5] + [r[5].replace("1.0000", "abc")] + r[6:], "line 6: non-numeric"),
         (lambda r: r[:5] + [r[5].replace("2.0000", "nan")] + r[6:], "line 6: non-finite"),
         (lambda r: r[:2] + [r[2][:-1] + "7"] + r[3:], "line 3: seen must be 0 or 1"),

@@ -13,9 +13,12 @@ from worker.tracking.artificial import neutral_layout
 @pytest.mark.parametrize("roll_deg", [-3.0, 0.0, 3.0])
 def test_labels_shuffled_layouts_exactly(seed, roll_deg):
     rng = np.random.default_rng(seed)
-    truth = neutral_layout(rng=rng, roll_deg=roll_deg,
-                           centre_xy=(rng.uniform(220, 420), rng.uniform(200, 280)),
-                           px_per_mm=rng.uniform(1.2, 2.0))
+    truth = neutral_layout(
+        rng=rng,
+        roll_deg=roll_deg,
+        centre_xy=(rng.uniform(220, 420), rng.uniform(200, 280)),
+        px_per_mm=rng.uniform(1.2, 2.0),
+    )
     shuffled = truth[rng.permutation(17)]
     np.testing.assert_array_equal(label.label_neutral(shuffled), truth)
 

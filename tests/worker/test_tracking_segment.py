@@ -12,10 +12,7 @@ def test_thesis_centroid_hand_made_blob():
     # N = 8 above-threshold pixels; column counts (1, 3, 3, 1), row counts (2, 4, 2, 0):
     # eq. 1 x = (1*1 + 3*2 + 3*3 + 1*4) / 8 = 2.5, eq. 2 y = (2*1 + 4*2 + 2*3) / 8 = 2.0,
     # 1-based within the window whose top-left pixel is (10, 20): x = 11.5, y = 21.0
-    b = np.array([[0, 1, 1, 0],
-                  [1, 1, 1, 1],
-                  [0, 1, 1, 0],
-                  [0, 0, 0, 0]])
+    b = np.array([[0, 1, 1, 0], [1, 1, 1, 1], [0, 1, 1, 0], [0, 0, 0, 0]])
     assert segment.thesis_centroid(b, origin_xy=(10, 20)) == (11.5, 21.0)
     assert segment.thesis_centroid(np.zeros((3, 3))) is None
 
@@ -58,8 +55,11 @@ def test_fast_centroid_subpixel_without_noise(seed):
     rng = np.random.default_rng(seed)
     centres = np.column_stack([rng.uniform(30, 610, 17), rng.uniform(30, 450, 17)])
     # keep spots apart so that each window holds one
-    centres = centres[np.all(np.linalg.norm(centres[:, None] - centres[None], axis=2)
-                             + np.eye(17) * 99 > 25, axis=1)]
+    centres = centres[
+        np.all(
+            np.linalg.norm(centres[:, None] - centres[None], axis=2) + np.eye(17) * 99 > 25, axis=1
+        )
+    ]
     sigma = rng.uniform(0.8, 2.4, centres.shape[0])
     frame = draw_spots((480, 640), centres, sigma_px=sigma, noise_sd=0.0)
     res = segment.refine_windows(frame, centres + rng.uniform(-3, 3, centres.shape))

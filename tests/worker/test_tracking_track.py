@@ -19,9 +19,14 @@ def _layout(seed):
 @pytest.fixture(scope="module")
 def occluded():
     j = MARKER_INDEX["lip_corner_left"]
-    frames, truth = moving_sequence(rng=np.random.default_rng(11), n_frames=150, shape=SHAPE,
-                                    neutral_frames=30, hidden={j: (100, 6)},
-                                    layout=_layout(11))
+    frames, truth = moving_sequence(
+        rng=np.random.default_rng(11),
+        n_frames=150,
+        shape=SHAPE,
+        neutral_frames=30,
+        hidden={j: (100, 6)},
+        layout=_layout(11),
+    )
     return frames, truth, j
 
 
@@ -51,8 +56,14 @@ def test_occluded_marker_is_interpolated_and_flagged(occluded, method):
 
 def test_long_gap_is_filled_and_reported():
     j = MARKER_INDEX["cheek_right"]
-    frames, _ = moving_sequence(rng=np.random.default_rng(2), n_frames=120, shape=SHAPE,
-                                neutral_frames=30, hidden={j: (60, 40)}, layout=_layout(2))
+    frames, _ = moving_sequence(
+        rng=np.random.default_rng(2),
+        n_frames=120,
+        shape=SHAPE,
+        neutral_frames=30,
+        hidden={j: (60, 40)},
+        layout=_layout(2),
+    )
     q = track_frames(enumerate(frames)).quality
     assert [(g.marker, g.start_frame, g.frames) for g in q.long_gaps] == [("cheek_right", 60, 40)]
     assert q.markers["cheek_right"].longest_gap_s == pytest.approx(40 / 30, abs=1e-4)
@@ -63,22 +74,36 @@ def test_glare_is_rejected(method):
     base = _layout(4)
     near = base[MARKER_INDEX["cheek_left"]] + [9.0, 0.0]  # the synthetic captures' closest
     glare = [(50, 5, float(near[0]), float(near[1])), (70, 3, 30.0, 40.0)]
-    frames, truth = moving_sequence(rng=np.random.default_rng(4), n_frames=100, shape=SHAPE,
-                                    neutral_frames=30, shift_px=0.0, roll_deg=0.0,
-                                    lip_open_px=0.0, glare=glare, layout=base)
+    frames, truth = moving_sequence(
+        rng=np.random.default_rng(4),
+        n_frames=100,
+        shape=SHAPE,
+        neutral_frames=30,
+        shift_px=0.0,
+        roll_deg=0.0,
+        lip_open_px=0.0,
+        glare=glare,
+        layout=base,
+    )
     tracks = track_frames(enumerate(frames), method=method)
     assert tracks.seen.all()
     assert np.linalg.norm(tracks.positions - truth, axis=2).max() < (
-        0.15 if method == "fast" else 0.5)
+        0.15 if method == "fast" else 0.5
+    )
     # thesis segments every frame: 5 + 3 glare frames; fast sees the glare beside a marker
     assert tracks.quality.spurious_rejected == (8 if method == "thesis" else 5)
 
 
 def test_glare_in_the_neutral_pose_is_not_a_marker():
     base = _layout(6)
-    frames, truth = moving_sequence(rng=np.random.default_rng(6), n_frames=60, shape=SHAPE,
-                                    neutral_frames=40, glare=[(5, 4, 350.0, 40.0)],
-                                    layout=base)
+    frames, truth = moving_sequence(
+        rng=np.random.default_rng(6),
+        n_frames=60,
+        shape=SHAPE,
+        neutral_frames=40,
+        glare=[(5, 4, 350.0, 40.0)],
+        layout=base,
+    )
     tracks = track_frames(enumerate(frames))
     assert np.linalg.norm(tracks.positions[:40] - truth[:40], axis=2).max() < 0.2
 
@@ -101,16 +126,21 @@ def test_vectorised_topology_matches_the_rules():
     for _ in range(50):
         p = pose + rng.normal(0, 12, pose.shape)
         vl, va = _violations(p)
-        names = [(r, a, b) for (a, b), bad in zip(label.LEFT_OF, vl, strict=True) if bad
-                 for r in ["left_of"]]
+        names = [
+            (r, a, b)
+            for (a, b), bad in zip(label.LEFT_OF, vl, strict=True)
+            if bad
+            for r in ["left_of"]
+        ]
         names += [("above", a, b) for (a, b), bad in zip(label.ABOVE, va, strict=True) if bad]
         assert sorted(names) == sorted(label.topology_violations(p))
 
 
 def test_skipped_grid_index_counts_as_unseen():
     base = _layout(8)
-    frames = [draw_spots(SHAPE, base, noise_sd=2.0, rng=np.random.default_rng(i))
-              for i in range(40)]
+    frames = [
+        draw_spots(SHAPE, base, noise_sd=2.0, rng=np.random.default_rng(i)) for i in range(40)
+    ]
     stream = [(i, f) for i, f in enumerate(frames) if i not in (35, 36)]
     tracks = track_frames(stream)
     assert tracks.n_frames == 40

@@ -22,8 +22,9 @@ def capture(tmp_path_factory):
 def test_synthetic_capture_is_tracked(capture, method, max_rms_px):
     truth = load_truth(capture.truth_path)
     calls = []
-    tracks = track_video(capture.video_path, method=method,
-                         progress=lambda d, t: calls.append((d, t)))
+    tracks = track_video(
+        capture.video_path, method=method, progress=lambda d, t: calls.append((d, t))
+    )
     assert tracks.positions.shape == truth.positions.shape
     err = np.linalg.norm(tracks.positions - truth.positions, axis=2)
     assert np.sqrt(np.mean(err[tracks.seen] ** 2)) < max_rms_px

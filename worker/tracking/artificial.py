@@ -158,8 +158,13 @@ def moving_sequence(
         p[MARKER_INDEX["lip_corner_left"], 1] += 0.4 * o
         p[MARKER_INDEX["lip_corner_right"], 1] += 0.4 * o
         p = (p - centre) @ rot.T + centre
-        p += ramp[i] * shift_px * np.array(
-            [math.sin(2 * math.pi * 0.25 * t[i]), 0.5 * math.sin(2 * math.pi * 0.33 * t[i])])
+        p += (
+            ramp[i]
+            * shift_px
+            * np.array(
+                [math.sin(2 * math.pi * 0.25 * t[i]), 0.5 * math.sin(2 * math.pi * 0.33 * t[i])]
+            )
+        )
         truth[i] = p
         vis = np.ones(base.shape[0], dtype=bool)
         for j, (f0, nf) in (hidden or {}).items():
@@ -171,6 +176,9 @@ def moving_sequence(
             if f0 <= i < f0 + nf:
                 spots.append(np.array([[gx, gy]]))
                 sig.append(np.array([1.5]))
-        frames.append(draw_spots(shape, np.vstack(spots), sigma_px=np.concatenate(sig),
-                                 noise_sd=noise_sd, rng=rng))
+        frames.append(
+            draw_spots(
+                shape, np.vstack(spots), sigma_px=np.concatenate(sig), noise_sd=noise_sd, rng=rng
+            )
+        )
     return frames, truth

@@ -37,8 +37,9 @@ def format_tracks_csv(tracks: Tracks) -> str:
         raise VisproError(f"tracks seen must have shape {pos.shape[:2]}, got {seen.shape}")
     if not np.all(np.isfinite(pos)):
         bad = np.argwhere(~np.isfinite(pos))[0]
-        raise VisproError(f"tracks: non-finite position at frame {bad[0]}, marker "
-                          f"{MARKER_IDS[bad[1]]}")
+        raise VisproError(
+            f"tracks: non-finite position at frame {bad[0]}, marker {MARKER_IDS[bad[1]]}"
+        )
     fps = float(tracks.fps)
     out = io.StringIO()
     out.write(",".join(HEADER) + "\n")
@@ -94,15 +95,18 @@ def read_tracks_csv(path: str | os.PathLike[str], *, fps: float | None = None) -
     head = [c.strip() for c in lines[0].rstrip("\r").split(",")]
     missing = [c for c in HEADER if c not in head]
     if missing:
-        raise VisproError(f"{p}, line 1: missing column(s) {', '.join(missing)} "
-                          f"(expected header {','.join(HEADER)})")
+        raise VisproError(
+            f"{p}, line 1: missing column(s) {', '.join(missing)} "
+            f"(expected header {','.join(HEADER)})"
+        )
     col = {name: head.index(name) for name in HEADER}
     n_rows = len(lines) - 1
     if n_rows == 0:
         raise VisproError(f"{p}: no rows after the header")
     if n_rows % N_MARKERS:
-        raise VisproError(f"{p}: {n_rows} rows is not a whole number of frames of "
-                          f"{N_MARKERS} markers")
+        raise VisproError(
+            f"{p}: {n_rows} rows is not a whole number of frames of {N_MARKERS} markers"
+        )
     n = n_rows // N_MARKERS
     positions = np.zeros((n, N_MARKERS, 2))
     seen = np.zeros((n, N_MARKERS), dtype=bool)
@@ -128,8 +132,10 @@ def read_tracks_csv(path: str | os.PathLike[str], *, fps: float | None = None) -
         if s not in (0, 1):
             raise VisproError(f"{p}, line {ln}: seen must be 0 or 1, got {s}")
         if not 0 <= frame < n:
-            raise VisproError(f"{p}, line {ln}: frame {frame} outside 0..{n - 1} "
-                              f"({n} frames of {N_MARKERS} markers)")
+            raise VisproError(
+                f"{p}, line {ln}: frame {frame} outside 0..{n - 1} "
+                f"({n} frames of {N_MARKERS} markers)"
+            )
         j = MARKER_INDEX[name]
         if filled[frame, j]:
             raise VisproError(f"{p}, line {ln}: marker {name} given twice for frame {frame}")

@@ -194,8 +194,9 @@ def _label_by_rules(pts: np.ndarray) -> np.ndarray:
 
     brows = take_top(4)
     bx = brows[np.argsort(hx[brows])]  # right mid, right inner, left inner, left mid
-    for name, j in zip(("brow_mid_right", "brow_inner_right", "brow_inner_left",
-                        "brow_mid_left"), bx, strict=True):
+    for name, j in zip(
+        ("brow_mid_right", "brow_inner_right", "brow_inner_left", "brow_mid_left"), bx, strict=True
+    ):
         out[MARKER_INDEX[name]] = pts[face[j]]
     (bridge,) = take_top(1)
     out[MARKER_INDEX["nose_bridge"]] = pts[face[bridge]]
@@ -255,10 +256,17 @@ def _guess_missing(pts: np.ndarray) -> str | None:
 ASYMMETRY_MAX = 0.03  # mean mirror mismatch per marker, as a share of the face's width: real
 # faces are not exactly symmetric, but a wrongly completed pose is off by far more
 
-_MIRROR = {a: b for a, b in (
-    ("frame_top_left", "frame_top_right"), ("frame_bottom_left", "frame_bottom_right"),
-    ("brow_inner_left", "brow_inner_right"), ("brow_mid_left", "brow_mid_right"),
-    ("cheek_left", "cheek_right"), ("lip_corner_left", "lip_corner_right"))}
+_MIRROR = {
+    a: b
+    for a, b in (
+        ("frame_top_left", "frame_top_right"),
+        ("frame_bottom_left", "frame_bottom_right"),
+        ("brow_inner_left", "brow_inner_right"),
+        ("brow_mid_left", "brow_mid_right"),
+        ("cheek_left", "cheek_right"),
+        ("lip_corner_left", "lip_corner_right"),
+    )
+}
 _MIRROR.update({b: a for a, b in list(_MIRROR.items())})
 
 
@@ -278,8 +286,7 @@ def _stand_ins(pts: np.ndarray, name: str) -> list[np.ndarray]:
         return [] if best is None else [best]
     width = float(np.ptp(pts[:, 0])) or 1.0
     on_mid = np.sort(pts[np.abs(pts[:, 0] - mid_x) < 0.08 * width, 1])
-    out = [np.array([mid_x, 0.5 * (a + b)]) for a, b in zip(on_mid[:-1], on_mid[1:],
-                                                               strict=True)]
+    out = [np.array([mid_x, 0.5 * (a + b)]) for a, b in zip(on_mid[:-1], on_mid[1:], strict=True)]
     if on_mid.size >= 2:
         out.append(np.array([mid_x, on_mid[-1] + (on_mid[-1] - on_mid[-2])]))
     return out

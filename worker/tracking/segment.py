@@ -141,8 +141,9 @@ def detect_thesis(
     binary = (frame >= threshold).astype(np.uint8)
     if h < 3 or w < 3:
         return Blobs(np.zeros((0, 2)), np.zeros(0))
-    counts3 = cv2.boxFilter(binary, cv2.CV_32S, (3, 3), normalize=False,
-                            borderType=cv2.BORDER_CONSTANT)
+    counts3 = cv2.boxFilter(
+        binary, cv2.CV_32S, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT
+    )
     need3 = math.ceil(min_density * 9 - 1e-9)
     # 3x3 window centred at (r, c): keep centres whose whole window lies in the frame
     rows, cols = np.nonzero(counts3[1:-1, 1:-1] >= need3)
@@ -184,16 +185,20 @@ def detect_thesis(
     j = 0
     while j < n.size:
         kept.append(j)
-        alive &= ~((mid_x >= left[j] - 0.5) & (mid_x <= left[j] + size[j] - 0.5)
-                   & (mid_y >= top[j] - 0.5) & (mid_y <= top[j] + size[j] - 0.5))
-        rest = np.flatnonzero(alive[j + 1:])
+        alive &= ~(
+            (mid_x >= left[j] - 0.5)
+            & (mid_x <= left[j] + size[j] - 0.5)
+            & (mid_y >= top[j] - 0.5)
+            & (mid_y <= top[j] + size[j] - 0.5)
+        )
+        rest = np.flatnonzero(alive[j + 1 :])
         if rest.size == 0:
             break
         j = j + 1 + int(rest[0])
     xy = np.zeros((len(kept), 2))
     for q, j in enumerate(kept):
         t, lft, sz = int(top[j]), int(left[j]), int(size[j])
-        xy[q] = thesis_centroid(binary[t:t + sz, lft:lft + sz], origin_xy=(lft, t))  # eq. 1-2
+        xy[q] = thesis_centroid(binary[t : t + sz, lft : lft + sz], origin_xy=(lft, t))  # eq. 1-2
     return Blobs(xy, n[kept])
 
 
@@ -268,8 +273,13 @@ def refine_windows(
     hgt, wid = frame.shape
     size = 2 * half_window_px + 1
     if m == 0 or hgt < size or wid < size:
-        return WindowResult(np.full((m, 2), np.nan), np.zeros(m, bool), np.zeros(m),
-                            np.zeros(m, np.int64), np.zeros((m, 2), np.int64))
+        return WindowResult(
+            np.full((m, 2), np.nan),
+            np.zeros(m, bool),
+            np.zeros(m),
+            np.zeros(m, np.int64),
+            np.zeros((m, 2), np.int64),
+        )
     safe = np.where(np.isfinite(c), c, 0.0)
     o = np.rint(safe).astype(np.int64) - half_window_px
     np.maximum(o, 0, out=o)
@@ -323,8 +333,9 @@ def refine_windows(
     cxy = np.where((tot > 0)[:, None], new, cxy)
     # then discs sized to the blob (its radius plus 2.5 px of skirt): a disc, unlike a
     # square, keeps out the skirt of a reflection sitting diagonally next to the marker
-    r2 = (np.minimum(np.sqrt(area0 / np.pi) + 2.5, half_window_px - 0.5) ** 2).astype(
-        np.float32)[:, None, None]
+    r2 = (np.minimum(np.sqrt(area0 / np.pi) + 2.5, half_window_px - 0.5) ** 2).astype(np.float32)[
+        :, None, None
+    ]
     disc = None
     for _ in range(max(1, iterations - 1)):
         dx2 = (arf[None, :] - cxy[:, 0:1]) ** 2
@@ -341,8 +352,14 @@ def refine_windows(
     area = area.astype(np.float64)
     for i in np.flatnonzero(stray_px > 0):
         # another blob shares the window (rare): mask it and its skirt out, then refine again
-        cxy[i] = _refine_apart(above[i], wgt[i], cxy[i], start_xy=(int(sx[i]), int(sy[i])),
-                               r2=float(r2[i, 0, 0]), iterations=max(1, iterations - 1))
+        cxy[i] = _refine_apart(
+            above[i],
+            wgt[i],
+            cxy[i],
+            start_xy=(int(sx[i]), int(sy[i])),
+            r2=float(r2[i, 0, 0]),
+            iterations=max(1, iterations - 1),
+        )
     xy = (cxy + o).astype(np.float64)
     xy[~found] = np.nan
     return WindowResult(xy, found, area, stray_px, o)
@@ -352,8 +369,15 @@ _SKIRT_KERNEL = np.ones((5, 5), np.uint8)  # a neighbour's skirt reaches ~2 px p
 # above-threshold pixels (spots of sigma <= 2.2 px at 100 of ~240 grey levels)
 
 
-def _refine_apart(above: np.ndarray, wgt: np.ndarray, cxy: np.ndarray, *,
-                  start_xy: tuple[int, int], r2: float, iterations: int) -> np.ndarray:
+def _refine_apart(
+    above: np.ndarray,
+    wgt: np.ndarray,
+    cxy: np.ndarray,
+    *,
+    start_xy: tuple[int, int],
+    r2: float,
+    iterations: int,
+) -> np.ndarray:
     """Centroid of the blob at ``start_xy`` in one window with the other blobs masked out.
 
     Parameters

@@ -99,8 +99,9 @@ class _Growing:
 
     def set(self, i: int, value) -> None:
         if i >= self._a.shape[0]:
-            new = np.zeros((max(2 * self._a.shape[0], i + 1), *self._a.shape[1:]),
-                           dtype=self._a.dtype)
+            new = np.zeros(
+                (max(2 * self._a.shape[0], i + 1), *self._a.shape[1:]), dtype=self._a.dtype
+            )
             new[: self._a.shape[0]] = self._a
             self._a = new
         self._a[i] = value
@@ -120,8 +121,12 @@ class _Tracker:
         self.lost_for = np.zeros(N_MARKERS, dtype=np.int64)
         self.speed = np.zeros(N_MARKERS)  # px/frame, last measured (kept while lost)
         self.area = np.full(N_MARKERS, np.nan)
-        self.base_gate = np.array([gate_px if name in MOUTH_MARKERS else
-                                   min(gate_px, GATE_RIGID_PX) for name in MARKER_IDS])
+        self.base_gate = np.array(
+            [
+                gate_px if name in MOUTH_MARKERS else min(gate_px, GATE_RIGID_PX)
+                for name in MARKER_IDS
+            ]
+        )
         self.gate_lost_px = gate_lost_px
         self.swaps_detected = 0
         self.swaps_corrected = 0
@@ -188,13 +193,14 @@ class _Tracker:
         new_above = viol_above & ~self._prev_viol_above
         if new_left.any() or new_above.any():
             self.swaps_detected += 1
-            suspects = np.unique(np.concatenate([_LEFT_IDX[new_left].ravel(),
-                                                 _ABOVE_IDX[new_above].ravel()]))
+            suspects = np.unique(
+                np.concatenate([_LEFT_IDX[new_left].ravel(), _ABOVE_IDX[new_above].ravel()])
+            )
             n_bad = int(viol_left.sum() + viol_above.sum())
             while n_bad:
                 best = None
                 for i, a in enumerate(suspects):
-                    for b in suspects[i + 1:]:
+                    for b in suspects[i + 1 :]:
                         trial = self.pos.copy()
                         trial[[a, b]] = trial[[b, a]]
                         vl, va = _violations(trial)
@@ -336,8 +342,9 @@ def track_frames(
             f"{threshold}); is this an infrared marker capture (markers.md)?"
         )
     last = head[-1][0]
-    start_xy = label_neutral(pts, frame_hint=f"frame {ref_frame} (neutral pose, frames "
-                             f"{head[0][0]}-{last})")
+    start_xy = label_neutral(
+        pts, frame_hint=f"frame {ref_frame} (neutral pose, frames {head[0][0]}-{last})"
+    )
 
     cap = total if total > 0 else 1024
     pos_buf = _Growing((N_MARKERS, 2), np.float64, cap)
@@ -388,7 +395,8 @@ def track_frames(
                 # crops around the lost markers every frame; the whole frame now and then
                 longest = int(trk.lost_for[~found].max())
                 whole = longest >= FULL_FRAME_AFTER_FRAMES and (
-                    longest % FULL_FRAME_AFTER_FRAMES == 0)
+                    longest % FULL_FRAME_AFTER_FRAMES == 0
+                )
                 full_frames += int(whole)
                 xy, found = _reacquire(frame, trk, xy, found, threshold, full_frame=whole)
         record(idx, xy, found)
@@ -445,8 +453,9 @@ def _fast_step(frame, trk: _Tracker, threshold: int, assign_blobs):
     return np.where(direct[:, None], xy, np.nan), direct
 
 
-def _merge_windows(res: segment.WindowResult, again: segment.WindowResult,
-                   rows: np.ndarray) -> segment.WindowResult:
+def _merge_windows(
+    res: segment.WindowResult, again: segment.WindowResult, rows: np.ndarray
+) -> segment.WindowResult:
     """``res`` with the rows selected by the bool mask ``rows`` replaced by ``again``."""
     out = []
     for name in ("xy", "found", "area_px", "stray_px", "origin"):
@@ -459,8 +468,9 @@ def _merge_windows(res: segment.WindowResult, again: segment.WindowResult,
     return segment.WindowResult(*out)
 
 
-def _stray_blobs(frame: np.ndarray, res: segment.WindowResult, xy: np.ndarray,
-                 found: np.ndarray, threshold: int) -> int:
+def _stray_blobs(
+    frame: np.ndarray, res: segment.WindowResult, xy: np.ndarray, found: np.ndarray, threshold: int
+) -> int:
     """Spurious blobs seen in this frame's windows (glare next to a marker), deduplicated.
 
     Only windows with stray above-threshold pixels are looked at (rare): their stray pixels
@@ -475,7 +485,7 @@ def _stray_blobs(frame: np.ndarray, res: segment.WindowResult, xy: np.ndarray,
     spots: list[np.ndarray] = []
     for i in sp:
         x0, y0 = (int(v) for v in res.origin[i])
-        ys, xs = np.nonzero(frame[y0:y0 + size, x0:x0 + size] >= threshold)
+        ys, xs = np.nonzero(frame[y0 : y0 + size, x0 : x0 + size] >= threshold)
         pts = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
         if markers.shape[0]:
             d = np.linalg.norm(pts[:, None, :] - markers[None, :, :], axis=2).min(axis=1)
@@ -489,8 +499,9 @@ def _stray_blobs(frame: np.ndarray, res: segment.WindowResult, xy: np.ndarray,
     return len(spots)
 
 
-def _reacquire(frame, trk: _Tracker, xy: np.ndarray, found: np.ndarray, threshold: int,
-               *, full_frame: bool):
+def _reacquire(
+    frame, trk: _Tracker, xy: np.ndarray, found: np.ndarray, threshold: int, *, full_frame: bool
+):
     """Search for the lost markers: crops around their predictions, or the whole frame.
 
     The crops are ``2 * (gate_lost_px + window)`` square around each lost marker's predicted
@@ -512,17 +523,19 @@ def _reacquire(frame, trk: _Tracker, xy: np.ndarray, found: np.ndarray, threshol
                 continue
             x0 = int(min(max(round(cx) - half, 0), max(w - 1, 0)))
             y0 = int(min(max(round(cy) - half, 0), max(h - 1, 0)))
-            crop = frame[y0:y0 + 2 * half + 1, x0:x0 + 2 * half + 1]
+            crop = frame[y0 : y0 + 2 * half + 1, x0 : x0 + 2 * half + 1]
             if crop.shape[0] < 2 * segment.WINDOW_HALF_PX + 1 or crop.shape[1] < (
-                    2 * segment.WINDOW_HALF_PX + 1):
+                2 * segment.WINDOW_HALF_PX + 1
+            ):
                 continue
             b = segment.detect_fast(crop, threshold=threshold)
             pieces.append(b.xy + np.array([x0, y0]))
             areas.append(b.area_px)
         if not pieces:
             return xy, found
-        blobs = segment._dedupe(segment.Blobs(np.vstack(pieces), np.concatenate(areas)),
-                                radius_px=1.5)
+        blobs = segment._dedupe(
+            segment.Blobs(np.vstack(pieces), np.concatenate(areas)), radius_px=1.5
+        )
     if len(blobs) == 0:
         return xy, found
     if found.any():

@@ -52,9 +52,7 @@ ${displacementGlsl()}
   vec3 light = mix(groundColor, skyColor, 0.5 + 0.5 * n.y);
   light += keyColor * max((dot(n, keyDir) + 0.15) / 1.15, 0.0);
   light += fillColor * max(dot(n, fillDir), 0.0);
-  vec3 h = normalize(keyDir + vec3(0.0, 0.0, 1.0));
-  float spec = pow(max(dot(n, h), 0.0), 28.0) * 0.07;
-  vColor = color * light + vec3(spec);
+  vColor = color * light;
   gl_Position = projectionMatrix * modelViewMatrix * vec4(p, 1.0);
 }
 `;

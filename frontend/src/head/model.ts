@@ -42,6 +42,8 @@ export interface HeadModel {
   /** The neck pivot of the head rotation, mm. */
   pivot: Vec3;
   vertexCount: number;
+  /** Vertex index range [start, end) of the two eyebrow strips. */
+  eyebrowRange: [number, number];
 }
 
 // ---------------------------------------------------------------------------------------
@@ -176,6 +178,14 @@ function faceRelief(x: number, y: number): number {
 /** 1 on the face, 0 on the sides and back of the head (cos of the section angle). */
 const frontMask = (cosPhi: number): number => smooth(cosPhi / 0.55);
 
+/** The face surface's depth at frontal position (x, y), mm (the analytic skull + relief). */
+function skinZ(x: number, y: number): number {
+  const s = section(y);
+  const sinP = Math.max(-1, Math.min(1, x / s.a));
+  const cosP = Math.sqrt(1 - sinP * sinP);
+  return s.zc + s.bf * cosP + faceRelief(x, y) * frontMask(cosP);
+}
+
 // ---------------------------------------------------------------------------------------
 // geometry accumulation
 
@@ -183,7 +193,7 @@ class Builder {
   positions: number[] = [];
   colors: number[] = [];
   headWeight: number[] = [];
-  kind: number[] = []; // 0 skin, 1 eye, 2 cavity, 3 teeth, 4 ear, 5 neck
+  kind: number[] = []; // 0 skin, 1 eye, 2 cavity, 3 teeth, 4 ear, 5 neck, 6 eyebrow
   side: number[] = []; // +1 above the mouth slit, -1 below, 0 on its ends / elsewhere
   indices: number[] = [];
 
@@ -222,8 +232,8 @@ function ringYs(): number[] {
   return ys;
 }
 
-const SEGMENTS = 80;
-const FRONT_DENSITY = 0.55; // share of the cubic in the azimuth warp: denser at the face
+const SEGMENTS = 48;
+const FRONT_DENSITY = 0.75; // share of the cubic in the azimuth warp: denser at the face
 
 function azimuth(i: number): number {
   const s = (2 * i) / SEGMENTS - 1;
@@ -261,7 +271,7 @@ function skinColour(x: number, y: number, cosPhi: number, brow: BrowNodes): Vec3
     const n = gauss((x - s * 6.4) / 1.9) * gauss((y + 51.8) / 1.3);
     c = mix3(c, NOSTRIL, 0.45 * n);
   }
-  if (cosPhi > 0.2) c = mix3(c, BROW, browCurveColour(ax, y, brow));
+  if (cosPhi > 0.2) c = mix3(c, BROW, 0.35 * browCurveColour(ax, y, brow)); // shade under the brow strips
   const hy = hairline(cosPhi) + 6 * (ax / 60) ** 2;
   c = mix3(c, HAIR, smooth((y - hy) / 4));
   return c;
@@ -394,6 +404,11 @@ function build(): HeadModel {
       }
       const bb = grid[j + 1][i];
       const d = grid[j + 1][i2];
+      // Below the crown, the back of the skull faces away from a frontal camera for any yaw
+      // within +-30 deg (its normals point more than 120 deg from the face): not drawn, as
+      // software WebGL pays per triangle. The crown stays (a bowed head shows it).
+      const hidden = ys[j] <= DOME_Y && [i, i2].every((k) => cosPhis[k] < -0.5);
+      if (hidden) continue;
       b.tri(a, bb, c);
       b.tri(c, bb, d);
     }
@@ -469,8 +484,8 @@ function build(): HeadModel {
     const floorZ = b.pos(v)[2];
     const centre: Vec3 = [ex, ey, floorZ + 4 - eyeRadius];
     eyeCentres.push(centre);
-    const rings = 14;
-    const segs = 22;
+    const rings = 10;
+    const segs = 16;
     const first = b.positions.length / 3;
     for (let r = 0; r <= rings; r++) {
       const alpha = (r / rings) * Math.PI;
@@ -497,6 +512,31 @@ function build(): HeadModel {
     }
   }
 
+  // -- eyebrows: thin strips lying on the skin along the brow curve (crisper than vertex
+  // colours on a 2.75 mm mesh); they get the skin's own brow weights below, so they move with it
+  const browStart = b.positions.length / 3;
+  for (const side of [1, -1]) {
+    const n = 16;
+    const x0 = 10;
+    const x1 = browNodes.xs[2] + 6;
+    const first = b.positions.length / 3;
+    for (let k = 0; k <= n; k++) {
+      const ax = lerp(x0, x1, k / n);
+      const x = side * ax;
+      const mid = browNodes.curve(ax) + 0.8;
+      // thick and square at the inner end, tapering to a point outside
+      const th = ax < browNodes.xs[1] ? lerp(6, 5, (ax - x0) / (browNodes.xs[1] - x0)) : lerp(5, 1, (ax - browNodes.xs[1]) / (x1 - browNodes.xs[1]));
+      for (const dy of [-th / 2, th / 2]) b.add([x, mid + dy, skinZ(x, mid + dy) + 0.7], BROW, 1, 6);
+    }
+    for (let k = 0; k < n; k++) {
+      // columns ordered by increasing x so that the strip faces the camera on both sides
+      const [l, r] = side > 0 ? [first + 2 * k, first + 2 * (k + 1)] : [first + 2 * (k + 1), first + 2 * k];
+      b.tri(l, r, l + 1);
+      b.tri(l + 1, r, r + 1);
+    }
+  }
+  const browEnd = b.positions.length / 3;
+
   // -- closed ellipsoids for the ears and the mouth cavity
   const ellipsoid = (centre: Vec3, radii: Vec3, colour: Vec3, kind: number, rings: number, segs: number) => {
     const first = b.positions.length / 3;
@@ -517,9 +557,9 @@ function build(): HeadModel {
       }
     }
   };
-  ellipsoid([73, -14, -88], [8, 27, 15], SKIN, 4, 14, 18);
-  ellipsoid([-73, -14, -88], [8, 27, 15], SKIN, 4, 14, 18);
-  ellipsoid([0, -71, -16], [21, 17, 18], CAVITY, 2, 12, 18);
+  ellipsoid([73, -14, -88], [8, 27, 15], SKIN, 4, 10, 12);
+  ellipsoid([-73, -14, -88], [8, 27, 15], SKIN, 4, 10, 12);
+  ellipsoid([0, -71, -16], [21, 17, 18], CAVITY, 2, 8, 12);
 
   // -- upper teeth: an arc behind the upper lip, seen when the lips part
   {
@@ -539,8 +579,8 @@ function build(): HeadModel {
   // -- neck: a tube from inside the head down out of the frame
   {
     const first = b.positions.length / 3;
-    const segs = 40;
-    const rings = 16;
+    const segs = 20;
+    const rings = 8;
     for (let r = 0; r <= rings; r++) {
       const y = lerp(-40, -250, r / rings);
       const widen = smooth((-150 - y) / 100);
@@ -597,7 +637,8 @@ function build(): HeadModel {
     [51, 2, 1, false], [52, 2, -1, false], [55, 3, 1, false], [56, 1, 1, false], [57, 3, -1, false], [58, 1, -1, false],
     [53, 4, 0, false], [59, 4, 0, false], [54, 0, 0, false], [60, 0, 0, false],
   ];
-  for (let v = 0; v < skinEnd; v++) {
+  const deformed = [...Array(skinEnd).keys(), ...Array.from({ length: browEnd - browStart }, (_, k) => browStart + k)];
+  for (const v of deformed) {
     const [x, y, z] = b.pos(v);
     const side = y > MOUTH_Y ? 1 : y < MOUTH_Y ? -1 : b.side[v];
     // -- lips: inner contour weight 1 on the slit, outer 1 on the outer contour (eq. 16-21)
@@ -684,5 +725,6 @@ function build(): HeadModel {
     fapu,
     pivot: [0, -105, -86],
     vertexCount: n,
+    eyebrowRange: [browStart, browEnd],
   };
 }

@@ -116,7 +116,10 @@ async function runSession(app: HTMLElement, session: SessionState): Promise<void
   const ctx: Ctx = { app, session, queue, player: null, banner, closed: false };
   queue.on((e) => onBallotEvent(ctx, e));
   window.addEventListener("offline", () => setBanner(ctx, "warn", "You are offline. Keep going: your answers are saved on this device and sent when the connection returns."));
-  window.addEventListener("online", () => setBanner(ctx, "", ""));
+  window.addEventListener("online", () => {
+    if (ctx.banner.textContent?.includes("offline")) setBanner(ctx, "info", "Back online: sending your answers…");
+    void queue.flush();
+  });
   await queue.flush(); // ballots left over from before a reload go first
   if (session.completed && session.completion_code) {
     finishPage(main, session.completion_code, session.redirect_url);
@@ -306,8 +309,6 @@ async function runTrial(ctx: Ctx, main: HTMLElement, index: number, doneCount: n
   let plays = 0;
   let endedOnce = false;
   let endedAt = 0;
-  const driftStart = player.stats.summary().frames;
-  void driftStart;
   const refreshPlay = () => {
     play.disabled = player.playing || plays >= maxPlays;
     play.textContent = plays === 0 ? "Play" : plays >= maxPlays ? "No more replays" : `Replay (${maxPlays - plays} left)`;

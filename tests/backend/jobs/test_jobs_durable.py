@@ -294,3 +294,27 @@ def test_counts_stay_exact_under_concurrent_workers(
         ).all()
     assert n == 12 and all(c == 1 for _, c in per_job)
     assert other.stop() == 0
+
+
+def test_sweep_requeues_a_stale_job_and_fails_one_out_of_attempts(settings, session_factory):
+    wctx = make_context(settings, session_factory=session_factory, with_queue=False)
+    retry_id = _new_job(session_factory, "test_sleep", max_attempts=3)
+    last_id = _new_job(session_factory, "test_sleep", max_attempts=1)
+    for job_id in (retry_id, last_id):
+        assert claim(wctx, job_id) is not None
+    assert sweep_once(wctx) == {"requeued": [], "failed": [], "delivered": []}  # still fresh
+    with session_factory() as session:
+        session.execute(
+            update(Job).values(heartbeat_at=utcnow() - timedelta(seconds=60), worker="dead:1")
+        )
+        session.commit()
+    assert sweep_once(wctx) == {"requeued": [retry_id], "failed": [last_id], "delivered": []}
+    requeued, failed = _job(session_factory, retry_id), _job(session_factory, last_id)
+    assert (requeued.status, requeued.attempts, requeued.claim_token) == (QUEUED, 1, None)
+    assert requeued.error == "attempt 1 lost: its worker (dead:1) stopped heartbeating; re-queued"
+    assert (failed.status, failed.attempts) == (FAILED, 1)
+    assert failed.error == (
+        "the worker running attempt 1 of 1 (dead:1) stopped responding; no attempts left"
+    )
+    assert execute_job(wctx, retry_id) == "done"
+    assert _job(session_factory, retry_id).attempts == 2

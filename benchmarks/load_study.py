@@ -1,0 +1,255 @@
+"""A published study with real (small) stimulus files, written straight into a database.
+
+The load and fault tests need a study that participants can take at once, without processing
+a 48 s capture first (``vispro demo`` does that for the benchmark). This builds the same
+shape as the demo: one capture, ``n_segments`` segments, one stimulus per condition and
+segment whose FAP, CSV and WAV files are in the media store, an experimenter who owns the
+study, an admin, and API tokens for both; then publishes the study through the study service
+(which checks that every file is in the store).
+"""
+
+from __future__ import annotations
+
+import io
+import secrets
+import wave
+from dataclasses import dataclass
+from datetime import timedelta
+from pathlib import Path
+
+import numpy as np
+
+CONDITIONS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
+SEGMENT_FRAMES = 60  # 2 s at 30 fps: small files, the server's path is what is measured
+PASSWORD = "load-test password 1"
+
+
+@dataclass(frozen=True)
+class BuiltStudy:
+    """What a load or fault test needs to drive and inspect the study."""
+
+    slug: str
+    study_id: int
+    trials_per_session: int
+    capture_id: int
+    admin_email: str
+    experimenter_email: str
+    password: str
+    admin_token: str  # bearer API tokens
+    experimenter_token: str
+
+
+def _wav_bytes(*, seconds: float, sr_hz: int, seed: int) -> bytes:
+    rng = np.random.default_rng(seed)
+    samples = (rng.standard_normal(int(seconds * sr_hz)) * 3000).astype("<i2")
+    buf = io.BytesIO()
+    with wave.open(buf, "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(sr_hz)
+        w.writeframes(samples.tobytes())
+    return buf.getvalue()
+
+
+def _fap_text(*, condition: str, n_frames: int, seed: int) -> bytes:
+    rng = np.random.default_rng(seed)
+    rows = [f"# vispro synthetic stimulus {condition}", f"fps 30 frames {n_frames}"]
+    values = np.cumsum(rng.normal(0, 20, size=(n_frames, 7)), axis=0).round().astype(int)
+    rows += [" ".join(map(str, row)) for row in values]
+    return ("\n".join(rows) + "\n").encode()
+
+
+def build_study(
+    *,
+    database_url: str,
+    media_dir: Path,
+    slug: str = "load",
+    n_segments: int = 2,
+    practice_trials: int = 2,
+    attention_checks: int = 1,
+    seed: int = 0,
+) -> BuiltStudy:
+    """Create users, a capture, segments, stimuli with files, and a published study.
+
+    The schema must already be migrated (``vispro migrate``). Returns the slug and the
+    bearer tokens of the admin and the experimenter.
+    """
+    from backend.auth import service as auth_service
+    from backend.captures.models import Capture, Segment, Stimulus
+    from backend.db import make_engine, make_sessionmaker
+    from backend.media import MediaStore, register
+    from backend.studies import service as study_service
+    from backend.studies.schemas import BlockIn, StudyCreate
+
+    store = MediaStore(media_dir)
+    engine = make_engine(database_url)
+    tag = secrets.token_hex(3)
+    try:
+        with make_sessionmaker(engine)() as db:
+
+            def media(data: bytes, content_type: str):
+                return register(db, store.put_bytes(data), content_type=content_type)
+
+            admin = auth_service.create_user(
+                session=db,
+                email=f"admin-{tag}@load.test",
+                password=PASSWORD,
+                role="admin",
+                cheap_hash=True,
+            )
+            owner = auth_service.create_user(
+                session=db,
+                email=f"exp-{tag}@load.test",
+                password=PASSWORD,
+                role="experimenter",
+                cheap_hash=True,
+            )
+            tokens = {}
+            for user in (admin, owner):
+                _, raw = auth_service.issue_token(
+                    session=db, user=user, kind="api", name="load", lifetime=timedelta(days=1)
+                )
+                tokens[user.role] = raw
+            video = media(
+                b"\x1a\x45\xdf\xa3 synthetic " + secrets.token_bytes(16), "video/x-matroska"
+            )
+            n_total = SEGMENT_FRAMES * (n_segments + 1)
+            capture = Capture(
+                name=f"load capture {tag}",
+                status="processed",
+                source="demo",
+                video_media_id=video.id,
+                width=640,
+                height=480,
+                n_frames=n_total,
+                fps=30.0,
+                duration_s=n_total / 30.0,
+                codec="ffv1",
+            )
+            db.add(capture)
+            db.flush()
+            blocks = []
+            for k in range(n_segments):
+                segment = Segment(
+                    capture_id=capture.id,
+                    label=f"S{k + 1}",
+                    start_s=2.0 * k,
+                    end_s=2.0 * k + 2.0,
+                    start_frame=SEGMENT_FRAMES * k,
+                    n_frames=SEGMENT_FRAMES,
+                )
+                db.add(segment)
+                db.flush()
+                audio = media(
+                    _wav_bytes(seconds=2.0, sr_hz=16000, seed=seed * 100 + k), "audio/wav"
+                )
+                ids = {}
+                for c, cond in enumerate(CONDITIONS):
+                    s = seed * 1000 + k * 10 + c
+                    fap = media(
+                        _fap_text(condition=cond, n_frames=SEGMENT_FRAMES, seed=s), "text/plain"
+                    )
+                    csv = media(
+                        f"frame,{cond},{tag}\n".encode()
+                        + _fap_text(condition=cond, n_frames=10, seed=s),
+                        "text/csv",
+                    )
+                    stim = Stimulus(
+                        segment_id=segment.id,
+                        condition=cond,
+                        variant="plain",
+                        params={},
+                        fap_media_id=fap.id,
+                        csv_media_id=csv.id,
+                        audio_media_id=audio.id,
+                        n_frames=SEGMENT_FRAMES,
+                        fps=30.0,
+                    )
+                    db.add(stim)
+                    db.flush()
+                    ids[cond] = stim.id
+                blocks.append(BlockIn(label=f"S{k + 1}", segment_id=segment.id, stimuli=ids))
+            db.commit()
+            study = study_service.create_study(
+                session=db,
+                owner=owner,
+                study_in=StudyCreate(
+                    title=f"Load study {slug}",
+                    slug=slug,
+                    blocks=blocks,
+                    practice_trials=practice_trials,
+                    attention_checks=attention_checks,
+                    completion_code="LOAD-DONE",
+                ),
+            )
+            study = study_service.publish_study(session=db, study=study, media_root=media_dir)
+            return BuiltStudy(
+                slug=study.slug,
+                study_id=study.id,
+                trials_per_session=study_service.trials_per_session(study),
+                capture_id=capture.id,
+                admin_email=admin.email,
+                experimenter_email=owner.email,
+                password=PASSWORD,
+                admin_token=tokens["admin"],
+                experimenter_token=tokens["experimenter"],
+            )
+    finally:
+        engine.dispose()
+
+
+def stored_ballots(database_url: str, study_id: int) -> list[tuple[str, int, str]]:
+    """Every stored ballot of the study as (session token, trial index, choice)."""
+    from sqlalchemy import select
+
+    from backend.db import make_engine, make_sessionmaker
+    from backend.sessions.models import Ballot, ParticipantSession
+
+    engine = make_engine(database_url)
+    try:
+        with make_sessionmaker(engine)() as db:
+            return [
+                tuple(r)
+                for r in db.execute(
+                    select(ParticipantSession.token, Ballot.trial_index, Ballot.choice)
+                    .join(ParticipantSession, Ballot.session_id == ParticipantSession.id)
+                    .where(ParticipantSession.study_id == study_id)
+                ).all()
+            ]
+    finally:
+        engine.dispose()
+
+
+def check_exactly_once(acked, stored) -> dict:
+    """Compare the ballots clients saw acknowledged with the stored ones.
+
+    Parameters
+    ----------
+    acked : dict[(token, trial_index), choice] or set of (token, trial_index)
+    stored : list of (token, trial_index, choice)
+
+    Returns
+    -------
+    dict
+        ``lost`` (acknowledged, not stored), ``doubled`` (stored more than once),
+        ``unacknowledged`` (stored although the client never saw the answer: a response lost
+        on the way, harmless), ``wrong_choice`` (stored with another choice).
+    """
+    from collections import Counter
+
+    counts = Counter((t, i) for t, i, _ in stored)
+    choice = {(t, i): c for t, i, c in stored}
+    keys = set(acked)
+    lost = sorted(k for k in keys if k not in counts)
+    doubled = sorted(k for k, n in counts.items() if n > 1)
+    wrong = sorted(
+        k for k in keys if isinstance(acked, dict) and k in choice and choice[k] != acked[k]
+    )
+    return {
+        "acknowledged": len(keys),
+        "stored": len(stored),
+        "lost": lost,
+        "doubled": doubled,
+        "wrong_choice": wrong,
+        "unacknowledged": sorted(set(counts) - keys),
+    }

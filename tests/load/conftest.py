@@ -1,0 +1,140 @@
+"""Fixtures of the load and fault tests: a private PostgreSQL and Redis, the scaled set-up.
+
+``private_pg`` / ``private_redis`` (once per test session) are servers of our own that tests
+may restart; ``scaled_factory`` starts scripts/scaled.py's processes (N uvicorn API
+processes on one port, M ``vispro worker`` processes) against them, on a fresh database,
+with a published study (benchmarks/load_study.py) and short job heartbeats; everything is
+stopped and the database dropped at the end of the test.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+
+from .services import PrivatePostgres, PrivateRedis, free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.load_study import BuiltStudy, build_study  # noqa: E402
+from scripts.scaled import Scaled, _psql  # noqa: E402
+
+# Short heartbeats: a killed worker's job is re-queued within ~3 s instead of 30 s.
+FAST_JOBS_ENV = {
+    "VISPRO_JOB_HEARTBEAT_S": "0.5",
+    "VISPRO_JOB_STALE_AFTER_S": "3",
+    # 500 (or 50) simulated participants all come from 127.0.0.1
+    "VISPRO_RATE_LIMITS_ENABLED": "false",
+}
+SYNTH_SECONDS = 6.0  # > the 2 s neutral pose; processed in about a second
+
+
+@pytest.fixture(scope="session")
+def private_pg() -> Iterator[PrivatePostgres]:
+    if not Path("/usr/lib/postgresql/15/bin/initdb").exists():
+        pytest.skip("PostgreSQL 15 binaries are not installed")
+    pg = PrivatePostgres().start()
+    yield pg
+    pg.destroy()
+
+
+@pytest.fixture(scope="session")
+def private_redis() -> Iterator[PrivateRedis]:
+    redis = PrivateRedis().start()
+    yield redis
+    redis.stop()
+
+
+@dataclass
+class Deployment:
+    scaled: Scaled
+    study: BuiltStudy
+    pg: PrivatePostgres
+    redis: PrivateRedis
+
+    @property
+    def base_url(self) -> str:
+        return self.scaled.base_url
+
+    @property
+    def database_url(self) -> str:
+        return self.scaled.database_url
+
+    @property
+    def media_dir(self) -> Path:
+        return self.scaled.data_dir / "media"
+
+    def client(self, role: str | None = "admin", **kwargs) -> httpx.Client:
+        headers = {}
+        if role is not None:
+            token = {
+                "admin": self.study.admin_token,
+                "experimenter": self.study.experimenter_token,
+            }[role]
+            headers["Authorization"] = f"Bearer {token}"
+        return httpx.Client(base_url=self.base_url, headers=headers, timeout=30.0, **kwargs)
+
+
+@pytest.fixture
+def scaled_factory(private_pg, private_redis, tmp_path):
+    """``make(api_processes=2, workers=1, **env)``: a started scaled set-up with a study."""
+    started: list[Scaled] = []
+
+    def make(
+        *, api_processes: int = 2, workers: int = 1, slug: str = "load", **env: str
+    ) -> Deployment:
+        name = f"vispro_load_{uuid.uuid4().hex[:8]}"
+        scaled = Scaled(
+            tmp_path / name,
+            port=free_port(8600),
+            api_processes=api_processes,
+            workers=workers,
+            database=name,
+            redis_url=private_redis.url,
+            pg_server_url=private_pg.server_url,
+            extra_env={**FAST_JOBS_ENV, **env},
+        )
+        started.append(scaled)
+        scaled.start(timeout_s=90)
+        study = build_study(
+            database_url=scaled.database_url, media_dir=scaled.data_dir / "media", slug=slug
+        )
+        return Deployment(scaled, study, private_pg, private_redis)
+
+    yield make
+    for scaled in started:
+        scaled.stop()
+        try:
+            _psql(
+                private_pg.server_url, f'DROP DATABASE IF EXISTS "{scaled.database}" WITH (FORCE)'
+            )
+        except subprocess.CalledProcessError:
+            pass  # the server may be down after a failed fault test; destroy() cleans up
+
+
+@pytest.fixture(scope="session")
+def synthetic_captures(tmp_path_factory):
+    """Three small synthetic captures (distinct bytes, so three captures and three jobs)."""
+    from worker.synth import render_capture
+
+    out = tmp_path_factory.mktemp("captures")
+    return [
+        render_capture(out / f"c{seed}", seconds=SYNTH_SECONDS, seed=seed, noise=False)
+        for seed in (1, 2, 3)
+    ]
+
+
+def capture_files(synth) -> dict:
+    return {
+        "video": ("capture.mkv", synth.video_path.read_bytes(), "video/x-matroska"),
+        "audio": ("speech.wav", synth.audio_path.read_bytes(), "audio/wav"),
+    }
