@@ -42,14 +42,17 @@ def test_a_successful_login_resets_the_failure_count(client, db):
                        json={"email": user.email, "password": PASSWORD}).status_code == 200
 
 
-def test_login_attempts_per_client_are_rate_limited(client):
+def test_login_attempts_per_client_are_rate_limited(client, monkeypatch):
+    # An hour-long window: a 60 s window could roll over mid-test on a loaded machine.
+    rule = Rule(LOGIN.name, limit=6, window_s=3600)
+    monkeypatch.setattr("backend.auth.router.LOGIN", rule)
     codes = [
         client.post("/api/auth/login",
                     json={"email": f"nobody{i}@example.org", "password": "x" * 12}).status_code
-        for i in range(LOGIN.limit + 2)
+        for i in range(rule.limit + 2)
     ]
-    assert codes[: LOGIN.limit] == [401] * LOGIN.limit
-    assert codes[LOGIN.limit:] == [429, 429]
+    assert codes[: rule.limit] == [401] * rule.limit
+    assert codes[rule.limit:] == [429, 429]
 
 
 def test_limiter_counts_per_key_and_says_when_to_retry():

@@ -88,10 +88,17 @@ class Deployment:
 def scaled_factory(private_pg, private_redis, tmp_path):
     """``make(api_processes=2, workers=1, **env)``: a started scaled set-up with a study."""
     started: list[Scaled] = []
+    mounts: list[Path] = []
 
     def make(
-        *, api_processes: int = 2, workers: int = 1, slug: str = "load", **env: str
+        *,
+        api_processes: int = 2,
+        workers: int = 1,
+        slug: str = "load",
+        media_tmpfs: str | None = None,
+        **env: str,
     ) -> Deployment:
+        """``media_tmpfs="1m"``: the media store is a tmpfs of that size (we are root)."""
         name = f"vispro_load_{uuid.uuid4().hex[:8]}"
         scaled = Scaled(
             tmp_path / name,
@@ -103,6 +110,14 @@ def scaled_factory(private_pg, private_redis, tmp_path):
             pg_server_url=private_pg.server_url,
             extra_env={**FAST_JOBS_ENV, **env},
         )
+        if media_tmpfs is not None:
+            media = scaled.data_dir / "media"
+            media.mkdir(parents=True)
+            subprocess.run(
+                ["mount", "-t", "tmpfs", "-o", f"size={media_tmpfs}", "tmpfs", str(media)],
+                check=True,
+            )
+            mounts.append(media)
         started.append(scaled)
         scaled.start(timeout_s=90)
         study = build_study(
@@ -119,6 +134,8 @@ def scaled_factory(private_pg, private_redis, tmp_path):
             )
         except subprocess.CalledProcessError:
             pass  # the server may be down after a failed fault test; destroy() cleans up
+    for media in mounts:
+        subprocess.run(["umount", "-l", str(media)], check=False)
 
 
 @pytest.fixture(scope="session")
@@ -131,6 +148,15 @@ def synthetic_captures(tmp_path_factory):
         render_capture(out / f"c{seed}", seconds=SYNTH_SECONDS, seed=seed, noise=False)
         for seed in (1, 2, 3)
     ]
+
+
+@pytest.fixture(scope="session")
+def long_capture(tmp_path_factory):
+    """A 15 s capture: its processing takes long enough to be killed in the middle."""
+    from worker.synth import render_capture
+
+    return render_capture(tmp_path_factory.mktemp("long") / "c", seconds=15.0, seed=7,
+                          noise=False)
 
 
 def capture_files(synth) -> dict:
