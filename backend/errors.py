@@ -130,25 +130,59 @@ def install_error_handlers(app: FastAPI) -> None:
 
     # The database went away (restart, failover, network): a clear 503 at once, never a 500
     # or a hang; the pool's pre-ping reconnects on the next request once it is back.
-    for db_error in (sa_exc.OperationalError, sa_exc.InterfaceError, sa_exc.TimeoutError,
-                     sa_exc.DisconnectionError):
+    for db_error in (
+        sa_exc.OperationalError,
+        sa_exc.InterfaceError,
+        sa_exc.TimeoutError,
+        sa_exc.DisconnectionError,
+    ):
         app.add_exception_handler(db_error, _database_unavailable)
+    app.add_exception_handler(sa_exc.DataError, _data_error)
     app.add_exception_handler(sa_exc.DBAPIError, _dbapi_error)
     app.add_exception_handler(OSError, _storage_error)
 
 
 def database_unavailable_response() -> JSONResponse:
-    resp = _response(503, "database_unavailable",
-                     f"the database is unavailable at the moment; nothing was changed by this "
-                     f"request: retry in {RETRY_AFTER_S} s")
+    resp = _response(
+        503,
+        "database_unavailable",
+        f"the database is unavailable at the moment; nothing was changed by this "
+        f"request: retry in {RETRY_AFTER_S} s",
+    )
     resp.headers["Retry-After"] = str(RETRY_AFTER_S)
     return resp
 
 
 async def _database_unavailable(request: Request, exc: Exception) -> JSONResponse:
-    log.warning("database unavailable during %s %s: %s", request.method, request.url.path,
-                str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    log.warning(
+        "database unavailable during %s %s: %s",
+        request.method,
+        request.url.path,
+        str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+    )
     return database_unavailable_response()
+
+
+async def _data_error(request: Request, exc: sa_exc.DataError) -> JSONResponse:
+    """A value the database cannot store (PostgreSQL refuses NUL characters in text, numbers
+    out of range): the client's input, so a 422 naming the problem instead of a 500."""
+    reason = str(getattr(exc, "orig", exc)).splitlines()[0][:200]
+    log.info(
+        "data refused by the database during %s %s: %s", request.method, request.url.path, reason
+    )
+    # FastAPI's validation-error shape, as the OpenAPI schema documents for 422
+    return JSONResponse(
+        status_code=422,
+        content={
+            "detail": [
+                {
+                    "loc": ["body"],
+                    "type": "value_error",
+                    "msg": f"a value in this request cannot be stored ({reason}); nothing was changed",
+                }
+            ]
+        },
+    )
 
 
 async def _dbapi_error(request: Request, exc: sa_exc.DBAPIError) -> JSONResponse:
@@ -166,15 +200,22 @@ async def _storage_error(request: Request, exc: OSError) -> JSONResponse:
     """
     if exc.errno in STORAGE_FULL:
         log.error("media store full during %s %s: %s", request.method, request.url.path, exc)
-        return _response(507, "storage_full",
-                         "the media store is full; nothing was stored. Ask the administrator "
-                         "to free space, then retry the upload")
+        return _response(
+            507,
+            "storage_full",
+            "the media store is full; nothing was stored. Ask the administrator "
+            "to free space, then retry the upload",
+        )
     if exc.errno in STORAGE_READ_ONLY:
-        log.error("media store not writable during %s %s: %s", request.method,
-                  request.url.path, exc)
-        resp = _response(503, "storage_read_only",
-                         "the media store is read-only at the moment; nothing was stored. "
-                         "Retry the upload later")
+        log.error(
+            "media store not writable during %s %s: %s", request.method, request.url.path, exc
+        )
+        resp = _response(
+            503,
+            "storage_read_only",
+            "the media store is read-only at the moment; nothing was stored. "
+            "Retry the upload later",
+        )
         resp.headers["Retry-After"] = "60"
         return resp
     raise exc

@@ -117,7 +117,7 @@ def build_study(
             capture = Capture(
                 name=f"load capture {tag}",
                 status="processed",
-                source="demo",
+                source="upload",
                 video_media_id=video.id,
                 width=640,
                 height=480,

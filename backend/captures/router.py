@@ -4,7 +4,9 @@ experimenters read processed ones. The segment and stimulus routes are in
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, Response
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Request, Response
 from fastapi.responses import FileResponse, JSONResponse
 from starlette.concurrency import run_in_threadpool
 
@@ -138,8 +140,42 @@ def capture_file(
     return FileResponse(path, media_type=media_type, filename=filename)
 
 
+@router.get(
+    "/captures/{capture_id}/frames/{index}.png",
+    response_class=Response,
+    responses={
+        200: {"content": {"image/png": {}}, "description": "the grey frame, as tracked"},
+        404: {"description": "no such capture, or the index is past its last frame"},
+    },
+)
+def capture_frame(
+    capture_id: Id,
+    index: Annotated[int, Path(ge=0, le=2**31 - 1, description="grid slot, 0-based")],
+    request: Request,
+    user: ExperimenterUser,
+    session: SessionDep,
+    store: StoreDep,
+):
+    """Video frame ``index`` of the capture's constant grid as a PNG (the quality view)."""
+    capture = service.get_capture(
+        session=session, capture_id=capture_id, processed_only=user.role != "admin"
+    )
+    body, etag = service.capture_frame_png(
+        session=session, store=store, capture=capture, index=index
+    )
+    # The bytes depend only on the video and the index: browsers may keep them (private:
+    # the frame shows a person's face).
+    headers = {"ETag": etag, "Cache-Control": "private, max-age=86400"}
+    if request.headers.get("if-none-match") == etag:
+        return Response(status_code=304, headers=headers)
+    return Response(body, media_type="image/png", headers=headers)
+
+
 @router.post("/captures/{capture_id}/segments", status_code=201, response_model=SegmentOut)
-def create_segment(capture_id: Id, body: SegmentIn, _user: AdminUser, session: SessionDep):
+def create_segment(capture_id: Id, body: SegmentIn, user: ExperimenterUser, session: SessionDep):
+    # Experimenters choose their segments (issue 4: "their studies, stimuli"), on the
+    # processed captures they can see; an unprocessed one is 404 to them, as in the listing.
+    service.get_capture(session=session, capture_id=capture_id, processed_only=user.role != "admin")
     return service.create_segment(
         session=session,
         capture_id=capture_id,

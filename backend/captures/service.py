@@ -265,6 +265,35 @@ def capture_file(
     return path, session.get(MediaObject, media_id).content_type, filename
 
 
+def capture_frame_png(
+    *, session: Session, store: MediaStore, capture: Capture, index: int
+) -> tuple[bytes, str]:
+    """Grid frame ``index`` of the capture's video as PNG bytes, and an ETag for them.
+
+    Raises
+    ------
+    NotFound
+        The index is past the capture's last frame (the message gives the range), or the
+        video is missing from the store.
+    InvalidInput
+        The video cannot be decoded at that frame (the reader's message).
+    """
+    from backend.captures.frames import encode_png, grid_frame
+
+    if index >= capture.n_frames:
+        raise NotFound(
+            f"capture {capture.id} has {capture.n_frames} frames (0 to {capture.n_frames - 1}); "
+            f"frame {index} is outside it"
+        )
+    path = media_path(session=session, store=store, media_id=capture.video_media_id)
+    media = session.get(MediaObject, capture.video_media_id)
+    try:
+        frame = grid_frame(path, index=index, fps=capture.fps, n_frames=capture.n_frames)
+    except VisproError as exc:
+        raise InvalidInput(str(exc)) from exc
+    return encode_png(frame), f'"{media.sha256[:32]}-{capture.fps:g}-{index}"'
+
+
 # -- deleting ------------------------------------------------------------------------------
 
 

@@ -59,7 +59,7 @@ def delete_segment(segment_id: Id, _user: AdminUser, session: SessionDep, store:
 def request_stimuli(
     segment_id: Id,
     body: StimuliRequest,
-    _user: AdminUser,
+    _user: ExperimenterUser,
     session: SessionDep,
     settings: SettingsDep,
 ):
@@ -82,7 +82,7 @@ def request_stimuli(
     openapi_extra=FAP_DOC,
 )
 async def upload_fap(
-    segment_id: Id, request: Request, _user: AdminUser, session: SessionDep, store: StoreDep
+    segment_id: Id, request: Request, _user: ExperimenterUser, session: SessionDep, store: StoreDep
 ):
     form = await receive_form(
         request,

@@ -84,30 +84,34 @@ class Deployment:
         return httpx.Client(base_url=self.base_url, headers=headers, timeout=30.0, **kwargs)
 
 
-@pytest.fixture
-def scaled_factory(private_pg, private_redis, tmp_path):
-    """``make(api_processes=2, workers=1, **env)``: a started scaled set-up with a study."""
-    started: list[Scaled] = []
-    mounts: list[Path] = []
+class Deployments:
+    """Starts scaled set-ups (each on a fresh database) and stops them all in :meth:`close`."""
 
-    def make(
+    def __init__(self, pg: PrivatePostgres, redis: PrivateRedis, base_dir: Path) -> None:
+        self.pg, self.redis, self.base_dir = pg, redis, base_dir
+        self.started: list[Scaled] = []
+        self.mounts: list[Path] = []
+
+    def __call__(
+        self,
         *,
         api_processes: int = 2,
         workers: int = 1,
         slug: str = "load",
+        n_segments: int = 2,
         media_tmpfs: str | None = None,
         **env: str,
     ) -> Deployment:
         """``media_tmpfs="1m"``: the media store is a tmpfs of that size (we are root)."""
         name = f"vispro_load_{uuid.uuid4().hex[:8]}"
         scaled = Scaled(
-            tmp_path / name,
+            self.base_dir / name,
             port=free_port(8600),
             api_processes=api_processes,
             workers=workers,
             database=name,
-            redis_url=private_redis.url,
-            pg_server_url=private_pg.server_url,
+            redis_url=self.redis.url,
+            pg_server_url=self.pg.server_url,
             extra_env={**FAST_JOBS_ENV, **env},
         )
         if media_tmpfs is not None:
@@ -117,25 +121,44 @@ def scaled_factory(private_pg, private_redis, tmp_path):
                 ["mount", "-t", "tmpfs", "-o", f"size={media_tmpfs}", "tmpfs", str(media)],
                 check=True,
             )
-            mounts.append(media)
-        started.append(scaled)
+            self.mounts.append(media)
+        self.started.append(scaled)
         scaled.start(timeout_s=90)
         study = build_study(
-            database_url=scaled.database_url, media_dir=scaled.data_dir / "media", slug=slug
+            database_url=scaled.database_url,
+            media_dir=scaled.data_dir / "media",
+            slug=slug,
+            n_segments=n_segments,
         )
-        return Deployment(scaled, study, private_pg, private_redis)
+        return Deployment(scaled, study, self.pg, self.redis)
 
-    yield make
-    for scaled in started:
-        scaled.stop()
-        try:
-            _psql(
-                private_pg.server_url, f'DROP DATABASE IF EXISTS "{scaled.database}" WITH (FORCE)'
-            )
-        except subprocess.CalledProcessError:
-            pass  # the server may be down after a failed fault test; destroy() cleans up
-    for media in mounts:
-        subprocess.run(["umount", "-l", str(media)], check=False)
+    def close(self) -> None:
+        for scaled in self.started:
+            scaled.stop()
+            try:
+                _psql(
+                    self.pg.server_url, f'DROP DATABASE IF EXISTS "{scaled.database}" WITH (FORCE)'
+                )
+            except subprocess.CalledProcessError:
+                pass  # the server may be down after a failed fault test; destroy() cleans up
+        for media in self.mounts:
+            subprocess.run(["umount", "-l", str(media)], check=False)
+
+
+@pytest.fixture
+def scaled_factory(private_pg, private_redis, tmp_path):
+    """``make(api_processes=2, workers=1, **env)``: a started scaled set-up with a study."""
+    deployments = Deployments(private_pg, private_redis, tmp_path)
+    yield deployments
+    deployments.close()
+
+
+@pytest.fixture(scope="module")
+def shared_deployment(private_pg, private_redis, tmp_path_factory):
+    """One set-up (2 API processes, 1 worker) for the tests of a module that only read."""
+    deployments = Deployments(private_pg, private_redis, tmp_path_factory.mktemp("shared"))
+    yield deployments(api_processes=2, workers=1)
+    deployments.close()
 
 
 @pytest.fixture(scope="session")
@@ -155,8 +178,7 @@ def long_capture(tmp_path_factory):
     """A 15 s capture: its processing takes long enough to be killed in the middle."""
     from worker.synth import render_capture
 
-    return render_capture(tmp_path_factory.mktemp("long") / "c", seconds=15.0, seed=7,
-                          noise=False)
+    return render_capture(tmp_path_factory.mktemp("long") / "c", seconds=15.0, seed=7, noise=False)
 
 
 def capture_files(synth) -> dict:

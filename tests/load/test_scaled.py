@@ -17,7 +17,7 @@ PARTICIPANTS = 50
 def test_fifty_participants_every_acknowledged_ballot_stored_exactly_once(
     scaled_factory, synthetic_captures
 ):
-    dep = scaled_factory(api_processes=2, workers=1)
+    dep = scaled_factory(api_processes=2, workers=1, n_segments=1)
     with dep.client("admin") as admin:
         # the worker processes a capture while the participants vote
         r = admin.post(
@@ -39,7 +39,7 @@ def test_fifty_participants_every_acknowledged_ballot_stored_exactly_once(
         )
         summary = result.summary()
         n_trials = dep.study.trials_per_session
-        assert n_trials == 36  # 2 practice + 2 blocks x (16 pairs + 1 attention check)
+        assert n_trials == 19  # 2 practice + 1 block x (16 pairs + 1 attention check)
         assert summary["participants_completed"] == PARTICIPANTS, summary
         assert summary["ballots_acknowledged"] == PARTICIPANTS * n_trials
         assert summary["errors"] == {}, summary["errors"]

@@ -9,12 +9,13 @@
  * shows a message instead of failing the page.
  */
 
-import { ApiError, getJson, postJson, request, upload } from "../api/http";
-import { FapTrack, fapTrackFromCsv } from "../player/fapTrack";
-import { loadAudio } from "../player/media";
-import { TwoHeadPlayer } from "../player/TwoHeadPlayer";
+import { getJson, postJson, request, upload } from "../api/http";
+import { frameUrl, getText } from "../api/studio";
+import { fapTrackFromCsv, type FapTrack } from "../player/fapTrack";
 import { escapeHtml, fmt } from "../ui/dom";
+import { drawMarkers, legendHtml, markersAt, parseTracksCsv, type Tracks } from "./markers";
 import { readNpz } from "./npz";
+import { segmentPanel } from "./segmentPanel";
 import { banner, type StudioCtx } from "./studio";
 
 interface Capture {
@@ -45,12 +46,6 @@ interface Job {
   error: string | null;
   attempts: number;
   max_attempts: number;
-}
-interface StimulusRow {
-  id: number;
-  condition: string;
-  variant: string;
-  urls: Record<string, string>;
 }
 
 const jobTag = (s: string) => `<span class="tag ${s === "done" || s === "succeeded" ? "tag-ok" : s === "failed" ? "tag-error" : "tag-warn"}">${escapeHtml(s)}</span>`;
@@ -107,6 +102,8 @@ export async function capturesPage(ctx: StudioCtx): Promise<void> {
 
 export async function capturePage(ctx: StudioCtx, id: number): Promise<void> {
   const c = await getJson<Capture>(`/api/captures/${id}`);
+  const asked = Number(new URLSearchParams(window.location.search).get("segment"));
+  const openSegment = c.segments?.some((s) => s.id === asked) ? asked : undefined;
   ctx.main.innerHTML = `
     <p><a href="/studio/captures">&larr; Captures</a></p>
     <h1>${escapeHtml(c.name)} ${jobTag(c.status)}</h1>
@@ -116,7 +113,11 @@ export async function capturePage(ctx: StudioCtx, id: number): Promise<void> {
       <p class="small">${c.width}x${c.height}, ${c.n_frames} frames at ${fmt(c.fps, 2)} fps, ${fmt(c.duration_s, 1)} s.</p>
       <div id="quality">${qualityTable(c.quality)}</div>
       <div class="grid2"><div><h3>Markers on a frame</h3><div id="marker-view"></div>
-        <label for="frame-n">Frame</label><input id="frame-n" type="number" min="0" max="${Math.max(0, c.n_frames - 1)}" value="0" style="max-width:140px" /></div>
+        <div class="row" style="align-items:flex-end">
+          <div style="flex:1"><label for="frame-slider">Frame</label><input id="frame-slider" type="range" min="0" max="${Math.max(0, c.n_frames - 1)}" value="0" step="1" style="width:100%" /></div>
+          <div><label for="frame-n" class="sr-only">Frame number</label><input id="frame-n" type="number" min="0" max="${Math.max(0, c.n_frames - 1)}" value="0" style="max-width:110px" /></div>
+        </div>
+        <p class="small" id="frame-info" aria-live="polite"></p></div>
         <div><h3>FAPs and F0 over time</h3><div id="plots"></div></div></div>
     </section>
     <section class="panel"><h2>Segments</h2>
@@ -129,9 +130,9 @@ export async function capturePage(ctx: StudioCtx, id: number): Promise<void> {
         <button class="btn" type="submit" style="align-self:flex-end">Save segment</button>
       </form><div id="seg-msg" aria-live="polite"></div>
       <div id="segments"></div>
-    </section>
-    <section class="panel"><h2>Stimuli preview</h2><div id="stimuli"><p class="muted">Pick a segment above.</p></div>
-      <div class="player-box" id="preview-player"></div></section>`;
+      <div id="segment-panel" aria-live="polite"><p class="muted small">Open a segment to generate its stimuli, upload a FAP file as an extra condition, and preview them.</p></div>
+      <div class="player-box" id="preview-player"></div>
+    </section>`;
   const pollJobs = async () => {
     const box = ctx.main.querySelector<HTMLElement>("#jobs")!;
     try {
@@ -157,7 +158,7 @@ export async function capturePage(ctx: StudioCtx, id: number): Promise<void> {
   ctx.onLeave(() => clearInterval(timer));
   void markerView(ctx, c);
   void plots(ctx, c);
-  segmentsUi(ctx, c);
+  segmentsUi(ctx, c, openSegment);
 }
 
 function qualityTable(q: Record<string, unknown> | null): string {
@@ -182,55 +183,73 @@ function qualityTable(q: Record<string, unknown> | null): string {
   return `<div class="table-wrap"><table class="data" id="quality-table"><tbody>${rows.join("")}</tbody></table></div>`;
 }
 
-/** Fig. 6b: the frame image with the 17 labelled marker positions drawn over it. */
+/** Fig. 6b: the video frame the tracker saw, with the 17 labelled markers drawn over it. */
 async function markerView(ctx: StudioCtx, c: Capture): Promise<void> {
   const box = ctx.main.querySelector<HTMLElement>("#marker-view")!;
-  // worker/tracking/io.py: one row per frame and marker: frame,time_s,marker,x,y,seen
-  const frames = new Map<number, { marker: string; x: number; y: number; seen: boolean }[]>();
+  const slider = ctx.main.querySelector<HTMLInputElement>("#frame-slider")!;
+  const input = ctx.main.querySelector<HTMLInputElement>("#frame-n")!;
+  const info = ctx.main.querySelector<HTMLElement>("#frame-info")!;
+  let tracks: Tracks | null = null;
+  let trackMsg = "";
   try {
-    const text = await (await request(`/api/captures/${c.id}/files/tracks_csv`)).text();
-    for (const line of text.trim().split("\n").slice(1)) {
-      const [f, , marker, x, y, seen] = line.split(",");
-      const list = frames.get(Number(f)) ?? [];
-      list.push({ marker, x: Number(x), y: Number(y), seen: seen.trim() === "1" });
-      frames.set(Number(f), list);
-    }
+    tracks = parseTracksCsv(await getText(`/api/captures/${c.id}/files/tracks_csv`));
   } catch (err) {
-    box.innerHTML = banner("info", `Marker tracks are not available yet (${(err as Error).message}).`);
-    return;
+    trackMsg = `Marker tracks are not available yet (${(err as Error).message}).`;
   }
   const canvas = document.createElement("canvas");
   canvas.width = c.width;
   canvas.height = c.height;
   canvas.style.width = "100%";
+  canvas.style.background = "#101214";
   canvas.setAttribute("role", "img");
   canvas.setAttribute("aria-label", "Video frame with the labelled markers");
   box.replaceChildren(canvas);
+  if (trackMsg) box.insertAdjacentHTML("beforeend", banner("info", trackMsg));
+  else box.insertAdjacentHTML("beforeend", legendHtml());
   const g = canvas.getContext("2d")!;
-  const input = ctx.main.querySelector<HTMLInputElement>("#frame-n")!;
-  const draw = async () => {
-    const n = Math.max(0, Math.min(c.n_frames - 1, Number(input.value) || 0));
-    // the server offers the lossless video only (no browser decodes FFV1): the markers are
-    // drawn as the camera sees them, bright blobs on the dark infrared image (Fig. 6b)
+  // Latest wins: while one frame image loads, further slider moves only remember the index.
+  let shown = -1;
+  let loading = false;
+  let wanted = 0;
+  const paint = (img: HTMLImageElement | null, n: number) => {
     g.fillStyle = "#101214";
     g.fillRect(0, 0, c.width, c.height);
-    g.font = "11px system-ui";
-    for (const m of frames.get(n) ?? []) {
-      g.fillStyle = "#f4f4f4";
-      g.beginPath();
-      g.arc(m.x, m.y, 3, 0, 2 * Math.PI);
-      g.fill();
-      g.strokeStyle = m.seen ? "#ffb000" : "#ff5a4f"; // red ring: interpolated in a gap
-      g.lineWidth = 1.5;
-      g.beginPath();
-      g.arc(m.x, m.y, 6, 0, 2 * Math.PI);
-      g.stroke();
-      g.fillStyle = "#ffe6a8";
-      g.fillText(m.marker, m.x + 8, m.y - 6);
-    }
+    if (img) g.drawImage(img, 0, 0, c.width, c.height);
+    const points = tracks ? markersAt(tracks, n) : [];
+    drawMarkers(g, points, { width: c.width, height: c.height });
+    const seen = points.filter((p) => p.seen).length;
+    info.textContent = `Frame ${n} of ${c.n_frames - 1} (${fmt(n / c.fps, 2)} s): ${tracks ? `${points.length} markers, ${seen} seen, ${points.length - seen} interpolated` : "no tracks"}${img ? "" : "; the video frame could not be loaded"}`;
+    canvas.dataset.frame = String(n);
+    canvas.dataset.markers = String(points.length);
+    canvas.dataset.image = img ? "loaded" : "missing";
   };
-  input.addEventListener("change", () => void draw());
-  await draw();
+  const load = () => {
+    if (loading || wanted === shown) return;
+    loading = true;
+    const n = wanted;
+    const img = new Image();
+    img.onload = () => {
+      loading = false;
+      shown = n;
+      paint(img, n);
+      load();
+    };
+    img.onerror = () => {
+      loading = false;
+      shown = n;
+      paint(null, n);
+      load();
+    };
+    img.src = frameUrl(c.id, n);
+  };
+  const go = (value: string) => {
+    wanted = Math.max(0, Math.min(c.n_frames - 1, Math.round(Number(value) || 0)));
+    slider.value = input.value = String(wanted);
+    load();
+  };
+  slider.addEventListener("input", () => go(slider.value));
+  input.addEventListener("change", () => go(input.value));
+  go(input.value);
 }
 
 /** Figs. 20, 22-26: FAP channels and F0 against time, as SVG polylines. */
@@ -284,13 +303,13 @@ function linePlot(label: string, values: ArrayLike<number>, fps: number): string
     <text x="4" y="12">${escapeHtml(label)}: ${fmt(lo, 1)} to ${fmt(hi, 1)}</text><text x="${w - 60}" y="${h - 2}">${fmt(n / fps, 1)} s</text></svg>`;
 }
 
-function segmentsUi(ctx: StudioCtx, c: Capture): void {
+function segmentsUi(ctx: StudioCtx, c: Capture, openSegment: number | undefined): void {
   const segs = c.segments ?? [];
   const w = 900;
   const h = 56;
   const x = (t: number) => (w * t) / Math.max(c.duration_s, 1e-6);
   const tl = ctx.main.querySelector<HTMLElement>("#timeline")!;
-  tl.innerHTML = `<svg class="chart" id="timeline-svg" viewBox="0 0 ${w} ${h}" role="img" aria-label="Timeline of the capture with its segments">
+  tl.innerHTML = `<svg class="chart" id="timeline-svg" viewBox="0 0 ${w} ${h}" style="width:100%;max-width:none;touch-action:none" role="img" aria-label="Timeline of the capture with its segments">
     <rect x="0" y="18" width="${w}" height="20" fill="#eef1f4"/>
     ${segs.map((s) => `<rect x="${x(s.start_s)}" y="18" width="${Math.max(1, x(s.end_s) - x(s.start_s))}" height="20" fill="#8fb8ef"><title>${escapeHtml(s.label)}</title></rect><text x="${x(s.start_s) + 3}" y="14">${escapeHtml(s.label)}</text>`).join("")}
     <rect id="sel" x="0" y="16" width="0" height="24" fill="rgba(255,176,0,0.35)" stroke="#8a5a00"/>
@@ -331,61 +350,27 @@ function segmentsUi(ctx: StudioCtx, c: Capture): void {
     e.preventDefault();
     const msg = ctx.main.querySelector<HTMLElement>("#seg-msg")!;
     try {
-      await postJson(`/api/captures/${c.id}/segments`, {
+      const made = await postJson<Segment>(`/api/captures/${c.id}/segments`, {
         label: ctx.main.querySelector<HTMLInputElement>("#seg-label")!.value.trim(),
         start_s: Number(start.value),
         end_s: Number(end.value),
       });
-      await capturePage(ctx, c.id);
+      ctx.navigate(`/studio/captures/${c.id}?segment=${made.id}`);
     } catch (err) {
       msg.innerHTML = banner("error", (err as Error).message);
     }
   });
   const list = ctx.main.querySelector<HTMLElement>("#segments")!;
   list.innerHTML = segs.length
-    ? `<table class="data"><thead><tr><th>Segment</th><th class="num">Start</th><th class="num">End</th><th>Stimuli</th></tr></thead><tbody>${segs
-        .map((s) => `<tr><td>${escapeHtml(s.label)}</td><td class="num">${fmt(s.start_s, 1)}</td><td class="num">${fmt(s.end_s, 1)}</td><td><button type="button" class="btn btn-small" data-seg="${s.id}">Preview stimuli</button></td></tr>`)
+    ? `<table class="data"><thead><tr><th>Segment</th><th class="num">Start (s)</th><th class="num">End (s)</th><th>Stimuli and conditions</th></tr></thead><tbody>${segs
+        .map((s) => `<tr><td>${escapeHtml(s.label)}</td><td class="num">${fmt(s.start_s, 1)}</td><td class="num">${fmt(s.end_s, 1)}</td><td><button type="button" class="btn btn-small" data-seg="${s.id}" aria-controls="segment-panel">Open: generate, upload, preview</button></td></tr>`)
         .join("")}</tbody></table>`
     : '<p class="muted">No segments yet.</p>';
-  list.querySelectorAll<HTMLButtonElement>("button[data-seg]").forEach((b) => b.addEventListener("click", () => void stimuliPreview(ctx, Number(b.dataset.seg))));
-}
-
-/** Two stimuli of a segment side by side on the participants' own player. */
-async function stimuliPreview(ctx: StudioCtx, segmentId: number): Promise<void> {
-  const box = ctx.main.querySelector<HTMLElement>("#stimuli")!;
-  let stimuli: StimulusRow[];
-  try {
-    stimuli = (await getJson<{ stimuli: StimulusRow[] }>(`/api/segments/${segmentId}`)).stimuli;
-    if (!stimuli.length) throw new Error("make them with the stimuli job first");
-  } catch (err) {
-    box.innerHTML = banner(err instanceof ApiError && err.status === 404 ? "info" : "error", `No stimuli for this segment yet (${(err as Error).message}).`);
-    return;
-  }
-  const options = stimuli.map((s) => `<option value="${s.id}">${escapeHtml(s.condition)}${s.variant ? ` (${escapeHtml(s.variant)})` : ""}</option>`).join("");
-  box.innerHTML = `<div class="row">
-      <div><label for="pv-left">Left</label><select id="pv-left">${options}</select></div>
-      <div><label for="pv-right">Right</label><select id="pv-right">${options}</select></div>
-      <button class="btn btn-primary" id="pv-play" type="button" style="align-self:flex-end">Play both</button></div><div id="pv-msg" aria-live="polite"></div>`;
-  if (stimuli.length > 1) box.querySelector<HTMLSelectElement>("#pv-right")!.selectedIndex = 1;
-  let player: TwoHeadPlayer | null = null;
-  ctx.onLeave(() => player?.dispose());
-  box.querySelector("#pv-play")!.addEventListener("click", async (ev) => {
-    const byId = (sel: string) => stimuli.find((s) => s.id === Number(box.querySelector<HTMLSelectElement>(sel)!.value))!;
-    const l = byId("#pv-left");
-    const r = byId("#pv-right");
-    const track = (s: StimulusRow, side: string) =>
-      getJson<unknown>(s.urls.faps_json ?? `/api/stimuli/${s.id}/faps.json`).then((j) => FapTrack.fromJson(j, side));
-    try {
-      const [lt, rt, audio] = await Promise.all([
-        track(l, "left"),
-        track(r, "right"),
-        loadAudio(l.urls.audio ?? `/api/stimuli/${l.id}/audio.wav`),
-      ]);
-      player ??= new TwoHeadPlayer(ctx.main.querySelector<HTMLElement>("#preview-player")!);
-      player.load({ left: lt, right: rt, audio });
-      await player.play((ev as MouseEvent).timeStamp);
-    } catch (err) {
-      box.querySelector("#pv-msg")!.innerHTML = banner("error", (err as Error).message);
-    }
-  });
+  const panel = ctx.main.querySelector<HTMLElement>("#segment-panel")!;
+  const open = (segId: number) => {
+    list.querySelectorAll<HTMLButtonElement>("button[data-seg]").forEach((b) => b.setAttribute("aria-pressed", String(Number(b.dataset.seg) === segId)));
+    void segmentPanel(ctx, panel, segId, c.fps);
+  };
+  list.querySelectorAll<HTMLButtonElement>("button[data-seg]").forEach((b) => b.addEventListener("click", () => open(Number(b.dataset.seg))));
+  if (openSegment !== undefined) open(openSegment);
 }

@@ -43,7 +43,8 @@ export async function startStudio(app: HTMLElement, path: string): Promise<void>
   await render(app, path);
 }
 
-async function render(app: HTMLElement, path: string): Promise<void> {
+async function render(app: HTMLElement, to: string): Promise<void> {
+  const path = to.split(/[?#]/)[0]; // pages read their query (e.g. ?segment=) themselves
   leaveHandlers.forEach((f) => f());
   leaveHandlers = [];
   const navigate = (app as unknown as { __navigate: (p: string) => void }).__navigate;
@@ -58,7 +59,7 @@ async function render(app: HTMLElement, path: string): Promise<void> {
   }
   if (!user || path === "/studio/login") {
     if (user) return navigate("/studio");
-    return loginPage(app, () => navigate(path === "/studio/login" ? "/studio" : path));
+    return loginPage(app, () => navigate(path === "/studio/login" ? "/studio" : to));
   }
   const section = path.split("/")[2] ?? "";
   app.innerHTML = `
@@ -66,6 +67,7 @@ async function render(app: HTMLElement, path: string): Promise<void> {
       <span class="brand">vispro studio</span>
       <a href="/studio" ${section === "" || section === "studies" ? 'aria-current="page"' : ""}>Studies</a>
       <a href="/studio/captures" ${section === "captures" ? 'aria-current="page"' : ""}>Captures</a>
+      ${user.role === "admin" ? `<a href="/studio/users" ${section === "users" ? 'aria-current="page"' : ""}>Users</a>` : ""}
       <span class="spacer"></span>
       <span class="small">${escapeHtml(user.email)}</span>
       <button type="button" class="btn btn-small" id="logout">Log out</button>
@@ -83,6 +85,9 @@ async function render(app: HTMLElement, path: string): Promise<void> {
       const { capturesPage, capturePage } = await import("./captures");
       if (parts[2]) await capturePage(ctx, Number(parts[2]));
       else await capturesPage(ctx);
+    } else if (parts[1] === "users") {
+      const { usersPage } = await import("./users");
+      await usersPage(ctx);
     } else if (parts[1] === "studies" && parts[2] && parts[3] === "report") {
       const { reportPage } = await import("./report");
       await reportPage(ctx, Number(parts[2]));

@@ -7,6 +7,8 @@ import socket
 import threading
 import time
 
+import cv2
+import numpy as np
 import pytest
 import uvicorn
 
@@ -92,25 +94,38 @@ def test_capture_end_to_end_with_a_real_worker(api, synthetic_capture):
         )
         assert tracks.status_code == 200 and tracks.text.count("\n") >= 1141
 
-        # segments are validated against the capture
+        # the quality view's frame: a bright blob at each tracked marker (thesis Fig. 6b)
+        rows = [line.split(",") for line in tracks.text.splitlines()[1:]]
+        tracked = {m: (float(x), float(y)) for f, _, m, x, y, seen in rows if f == "600"}
+        frame = api.client.get(
+            f"/api/captures/{capture['id']}/frames/600.png", headers=experimenter
+        )
+        assert frame.status_code == 200 and frame.headers["content-type"] == "image/png"
+        image = cv2.imdecode(np.frombuffer(frame.content, np.uint8), cv2.IMREAD_UNCHANGED)
+        assert image.shape == (480, 640) and len(tracked) == 17
+        for name, (x, y) in tracked.items():
+            px, py = round(x), round(y)
+            assert image[py - 2 : py + 3, px - 2 : px + 3].max() > 180, name
+
+        # segments (experimenters cut them) are validated against the capture
         seg_url = f"/api/captures/{capture['id']}/segments"
         short = api.client.post(
-            seg_url, json={"start_s": 3.0, "end_s": 3.5, "label": "x"}, headers=admin
+            seg_url, json={"start_s": 3.0, "end_s": 3.5, "label": "x"}, headers=experimenter
         )
         assert short.status_code == 422 and "at least 1 s" in short.json()["detail"]
         beyond = api.client.post(
-            seg_url, json={"start_s": 30.0, "end_s": 45.0, "label": "x"}, headers=admin
+            seg_url, json={"start_s": 30.0, "end_s": 45.0, "label": "x"}, headers=experimenter
         )
         assert beyond.status_code == 422 and "outside the capture" in beyond.json()["detail"]
         r = api.client.post(
-            seg_url, json={"start_s": 3.0, "end_s": 5.0, "label": "S1"}, headers=admin
+            seg_url, json={"start_s": 3.0, "end_s": 5.0, "label": "S1"}, headers=experimenter
         )
         assert r.status_code == 201, r.text
         segment = r.json()
         assert (segment["start_frame"], segment["n_frames"]) == (90, 60)
 
         r = api.client.post(
-            f"/api/segments/{segment['id']}/stimuli", json={"seed": 4}, headers=admin
+            f"/api/segments/{segment['id']}/stimuli", json={"seed": 4}, headers=experimenter
         )
         assert r.status_code == 202, r.text
         assert (j := _wait_job(api, r.json()["id"]))["status"] == "done", j["error"]
@@ -128,7 +143,8 @@ def test_capture_end_to_end_with_a_real_worker(api, synthetic_capture):
         wav = api.client.get(gt["urls"]["audio"], headers=experimenter)
         assert wav.content[:4] == b"RIFF" and len(wav.content) == 44 + 2 * 2 * 16000
 
-        # an uploaded FAP file as an extra condition, checked against the segment
+        # an uploaded FAP file as an extra condition (experimenters upload them), checked
+        # against the segment
         csv = api.client.get(gt["urls"]["csv"], headers=experimenter).text
         fap_url = f"/api/segments/{segment['id']}/faps"
         lines = csv.splitlines()
@@ -137,7 +153,7 @@ def test_capture_end_to_end_with_a_real_worker(api, synthetic_capture):
             fap_url,
             data={"name": "MYMODEL"},
             files={"file": ("mine.csv", cut.encode(), "text/csv")},
-            headers=admin,
+            headers=experimenter,
         )
         assert bad.status_code == 422 and "55" in bad.json()["detail"], bad.text
         assert "60" in bad.json()["detail"]
@@ -146,13 +162,13 @@ def test_capture_end_to_end_with_a_real_worker(api, synthetic_capture):
             fap_url,
             data={"name": "MYMODEL"},
             files={"file": ("mine.csv", csv.encode(), "text/csv")},
-            headers=admin,
+            headers=experimenter,
         )
         assert good.status_code == 201, good.text
         r = api.client.post(
             f"/api/segments/{segment['id']}/stimuli",
             json={"conditions": [], "uploaded": ["MYMODEL"]},
-            headers=admin,
+            headers=experimenter,
         )
         assert (j := _wait_job(api, r.json()["id"]))["status"] == "done", j["error"]
 

@@ -1,0 +1,278 @@
+/**
+ * One segment's work panel in the capture view: generate stimuli (segment x conditions x
+ * one variant: normalize, exaggerate) as a job with its progress and, when it is done, the
+ * metrics of what it made (Table 8's standard deviations beside the correlation with the
+ * ground truth, per prosody FAP, and the head CCA); upload a FAP file as an extra condition;
+ * list the segment's stimuli with their files; and play any two on the participants' player.
+ */
+
+import { ApiError, getJson } from "../api/http";
+import {
+  BUILTIN_CONDITIONS,
+  ChoiceError,
+  type FapUpload,
+  type Job,
+  jobFinished,
+  jobProgress,
+  pollJob,
+  requestStimuli,
+  type StimuliChoice,
+  uploadFap,
+  variantName,
+} from "../api/studio";
+import { FapTrack } from "../player/fapTrack";
+import { loadAudio } from "../player/media";
+import { TwoHeadPlayer } from "../player/TwoHeadPlayer";
+import { escapeHtml, fmt } from "../ui/dom";
+import { banner, type StudioCtx } from "./studio";
+
+export interface StimulusRow {
+  id: number;
+  condition: string;
+  variant: string;
+  n_frames: number;
+  fps: number;
+  metrics: { metrics?: { channels?: Record<string, { std?: number | null; mean?: number | null; pearson_r?: number | null }>; head_cca?: number | null }; info?: Record<string, unknown> } | null;
+  urls: Record<string, string>;
+}
+
+export interface SegmentDetail {
+  id: number;
+  capture_id: number;
+  label: string;
+  start_s: number;
+  end_s: number;
+  start_frame: number;
+  n_frames: number;
+  stimuli: StimulusRow[];
+  fap_uploads: FapUpload[];
+  jobs: Job[];
+}
+
+/** The prosody FAPs the metrics cover (worker/prosody/conditions.py PROSODY_FAPS). */
+export const METRIC_FAPS = [31, 32, 33, 34, 48, 49, 50] as const;
+const FAP_LABELS: Record<number, string> = {
+  31: "brow in L",
+  32: "brow in R",
+  33: "brow mid L",
+  34: "brow mid R",
+  48: "pitch",
+  49: "yaw",
+  50: "roll",
+};
+
+export interface MetricsRow {
+  id: number;
+  condition: string;
+  variant: string;
+  headCca: number | null;
+  cells: { fap: number; std: number | null; r: number | null }[];
+}
+
+/** Fixed decimals (the table's columns line up), "–" where undefined. */
+export const fixed = (v: number | null, digits: number): string => (v === null ? "–" : v.toFixed(digits));
+
+const num = (v: unknown): number | null => (typeof v === "number" && Number.isFinite(v) ? v : null);
+
+/**
+ * Rows of the metrics table for these stimuli, in the thesis's condition order (then
+ * uploaded conditions by name), one per stimulus; missing figures are null.
+ */
+export function metricsRows(stimuli: StimulusRow[]): MetricsRow[] {
+  const order = (c: string) => {
+    const i = (BUILTIN_CONDITIONS as readonly string[]).indexOf(c);
+    return i < 0 ? BUILTIN_CONDITIONS.length : i;
+  };
+  return [...stimuli]
+    .sort((a, b) => order(a.condition) - order(b.condition) || a.condition.localeCompare(b.condition) || a.variant.localeCompare(b.variant))
+    .map((s) => {
+      const m = s.metrics?.metrics;
+      return {
+        id: s.id,
+        condition: s.condition,
+        variant: s.variant,
+        headCca: num(m?.head_cca),
+        cells: METRIC_FAPS.map((fap) => {
+          const ch = m?.channels?.[`fap${fap}`];
+          return { fap, std: num(ch?.std), r: num(ch?.pearson_r) };
+        }),
+      };
+    });
+}
+
+export function metricsTableHtml(stimuli: StimulusRow[], id = "metrics-table"): string {
+  const rows = metricsRows(stimuli);
+  if (!rows.length) return '<p class="muted">No stimuli yet.</p>';
+  const head = METRIC_FAPS.map((f) => `<th class="num" scope="col">FAP ${f}<br><span class="small">${FAP_LABELS[f]}</span></th>`).join("");
+  const body = rows
+    .map(
+      (r) =>
+        `<tr data-stimulus="${r.id}"><th scope="row">${escapeHtml(r.condition)}</th><td>${escapeHtml(r.variant)}</td><td class="num">${fixed(r.headCca, 2)}</td>${r.cells
+          .map((c) => `<td class="num">${fixed(c.std, 1)}<br><span class="small muted">r ${fixed(c.r, 2)}</span></td>`)
+          .join("")}</tr>`,
+    )
+    .join("");
+  return `<div class="table-wrap"><table class="data" id="${id}"><caption class="small" style="text-align:left;caption-side:bottom;padding-top:6px">Per prosody FAP: standard deviation (FAP units, as Table 8) and Pearson r with the ground truth; head CCA: first canonical correlation of FAPs 48-50 with the ground truth's. – where undefined (a flat channel).</caption><thead><tr><th scope="col">Condition</th><th scope="col">Variant</th><th class="num" scope="col">Head CCA</th>${head}</tr></thead><tbody>${body}</tbody></table></div>`;
+}
+
+function readChoice(box: HTMLElement): StimuliChoice {
+  const checked = (sel: string) => [...box.querySelectorAll<HTMLInputElement>(sel)].filter((i) => i.checked).map((i) => i.value);
+  return {
+    conditions: checked("input[name=gen-cond]"),
+    uploaded: checked("input[name=gen-upload]"),
+    normalize: box.querySelector<HTMLInputElement>("#gen-normalize")!.checked,
+    exaggerate: Number(box.querySelector<HTMLInputElement>("#gen-exaggerate")!.value),
+    seed: Number(box.querySelector<HTMLInputElement>("#gen-seed")!.value),
+  };
+}
+
+/** Open segment `segmentId` in `box` (replacing what it showed). */
+export async function segmentPanel(ctx: StudioCtx, box: HTMLElement, segmentId: number, fps: number): Promise<void> {
+  let seg: SegmentDetail;
+  try {
+    seg = await getJson<SegmentDetail>(`/api/segments/${segmentId}`);
+  } catch (err) {
+    box.innerHTML = banner(err instanceof ApiError && err.status === 404 ? "info" : "error", (err as Error).message);
+    return;
+  }
+  const running = seg.jobs.find((j) => !jobFinished(j));
+  const check = (name: string, value: string, label: string, on: boolean) =>
+    `<label class="check" style="margin:0 14px 6px 0;display:inline-flex"><input type="checkbox" name="${name}" value="${escapeHtml(value)}" ${on ? "checked" : ""} />${escapeHtml(label)}</label>`;
+  box.innerHTML = `
+    <h3 id="seg-title" style="border-top:1px solid var(--line);padding-top:14px;margin-top:18px">Segment ${escapeHtml(seg.label)} <span class="small muted">${fmt(seg.start_s, 1)}–${fmt(seg.end_s, 1)} s, ${seg.n_frames} frames</span></h3>
+    <div class="grid2">
+      <form id="gen-form" aria-labelledby="gen-h" novalidate>
+        <h4 id="gen-h" style="margin:4px 0">Generate stimuli</h4>
+        <fieldset style="border:0;padding:0;margin:0"><legend class="small">Conditions</legend>
+          ${BUILTIN_CONDITIONS.map((c) => check("gen-cond", c, c, true)).join("")}
+          ${seg.fap_uploads.map((u) => check("gen-upload", u.name, `${u.name} (uploaded)`, false)).join("")}
+        </fieldset>
+        <label class="check" style="margin-top:6px"><input type="checkbox" id="gen-normalize" />Normalize: match each prosody FAP's mean and standard deviation to the ground truth (Experiment 2)</label>
+        <div class="row">
+          <div><label for="gen-exaggerate">Exaggerate (x)</label><input id="gen-exaggerate" type="number" min="0.1" max="10" step="0.1" value="1" style="max-width:110px" /></div>
+          <div><label for="gen-seed">Seed (RANDOM)</label><input id="gen-seed" type="number" min="0" step="1" value="0" style="max-width:110px" /></div>
+        </div>
+        <p class="small">Variant: <strong id="gen-variant">plain</strong>. Generating the same variant again replaces it in place.</p>
+        <p><button class="btn btn-primary" type="submit" id="gen-submit">Generate stimuli</button></p>
+        <div id="gen-job" aria-live="polite"></div>
+      </form>
+      <form id="fap-form" aria-labelledby="fap-h" novalidate>
+        <h4 id="fap-h" style="margin:4px 0">Upload a FAP file as an extra condition</h4>
+        <p class="small muted">A .fap or .csv with ${seg.n_frames} frames at ${fmt(fps, 2)} fps (this segment's length), e.g. another model's output.</p>
+        <label for="fap-name">Condition name</label><input id="fap-name" type="text" maxlength="64" placeholder="MYMODEL" />
+        <label for="fap-file">FAP file</label><input id="fap-file" type="file" accept=".fap,.csv,text/csv,text/plain" />
+        <p><button class="btn" type="submit" id="fap-submit">Upload</button></p>
+        <div id="fap-msg" aria-live="polite"></div>
+        <ul id="fap-list" class="small">${seg.fap_uploads.map((u) => `<li>${escapeHtml(u.name)}: ${escapeHtml(u.filename)}, ${u.n_frames} frames</li>`).join("")}</ul>
+      </form>
+    </div>
+    <h4 style="margin:14px 0 4px">Stimuli of this segment</h4>
+    <div id="seg-stimuli">${metricsTableHtml(seg.stimuli)}</div>
+    <div id="seg-files" class="small">${seg.stimuli.length ? filesHtml(seg.stimuli) : ""}</div>
+    <div id="stimuli"></div>`;
+
+  const gen = box.querySelector<HTMLFormElement>("#gen-form")!;
+  const jobBox = box.querySelector<HTMLElement>("#gen-job")!;
+  const showVariant = () => {
+    const c = readChoice(box);
+    box.querySelector("#gen-variant")!.textContent = Number.isFinite(c.exaggerate) ? variantName(c.normalize, c.exaggerate) : "?";
+  };
+  gen.addEventListener("input", showVariant);
+  let stop: AbortController | null = null;
+  ctx.onLeave(() => stop?.abort());
+  const watch = async (job: Job) => {
+    stop?.abort();
+    stop = new AbortController();
+    const button = box.querySelector<HTMLButtonElement>("#gen-submit")!;
+    button.disabled = true;
+    try {
+      const last = await pollJob(job.id, (j) => (jobBox.innerHTML = jobHtml(j)), { intervalMs: 700, signal: stop.signal });
+      if (last.status === "done") {
+        const fresh = await getJson<SegmentDetail>(`/api/segments/${segmentId}`);
+        const made = new Set(Object.values(last.result?.stimuli ?? {}));
+        const mine = fresh.stimuli.filter((s) => made.has(s.id));
+        jobBox.innerHTML = `${jobHtml(last)}${banner("ok", `Made ${mine.length} stimuli (variant ${last.result?.variant ?? "?"}).`)}${metricsTableHtml(mine, "gen-metrics")}`;
+        box.querySelector("#seg-stimuli")!.innerHTML = metricsTableHtml(fresh.stimuli);
+        box.querySelector("#seg-files")!.innerHTML = filesHtml(fresh.stimuli);
+        previewUi(ctx, box.querySelector<HTMLElement>("#stimuli")!, fresh.stimuli);
+      }
+    } catch (err) {
+      if ((err as Error).name !== "AbortError") jobBox.innerHTML += banner("error", (err as Error).message);
+    } finally {
+      button.disabled = false;
+    }
+  };
+  gen.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    try {
+      const job = await requestStimuli(segmentId, readChoice(box));
+      jobBox.innerHTML = jobHtml(job);
+      await watch(job);
+    } catch (err) {
+      jobBox.innerHTML = banner(err instanceof ChoiceError ? "warn" : "error", (err as Error).message);
+    }
+  });
+  if (running) void watch(running); // a job asked for earlier (or by someone else) is still going
+
+  box.querySelector<HTMLFormElement>("#fap-form")!.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    const msg = box.querySelector<HTMLElement>("#fap-msg")!;
+    const file = box.querySelector<HTMLInputElement>("#fap-file")!.files?.[0];
+    if (!file) {
+      msg.innerHTML = banner("warn", "Choose a .fap or .csv file first.");
+      return;
+    }
+    try {
+      const up = await uploadFap(segmentId, box.querySelector<HTMLInputElement>("#fap-name")!.value, file);
+      await segmentPanel(ctx, box, segmentId, fps);
+      box.querySelector("#fap-msg")!.innerHTML = banner("ok", `Uploaded ${up.name} (${up.n_frames} frames): tick it under Conditions to make its stimulus.`);
+    } catch (err) {
+      msg.innerHTML = banner(err instanceof ChoiceError ? "warn" : "error", (err as Error).message);
+    }
+  });
+  previewUi(ctx, box.querySelector<HTMLElement>("#stimuli")!, seg.stimuli);
+}
+
+function jobHtml(job: Job): string {
+  const p = jobProgress(job);
+  const kind = job.status === "done" ? "tag-ok" : job.status === "failed" ? "tag-error" : "tag-warn";
+  return `<div class="row" style="align-items:center"><span class="tag ${kind}" id="gen-status">${escapeHtml(job.status)}</span>
+    <div class="bar" role="progressbar" aria-label="Stimulus job progress" aria-valuemin="0" aria-valuemax="100" aria-valuenow="${p.percent}" style="flex:1"><div style="width:${p.percent}%"></div></div>
+    <span class="small" id="gen-progress-text">${escapeHtml(p.text)}</span></div>${job.status === "failed" ? banner("error", job.error ?? "the job failed") : ""}`;
+}
+
+function filesHtml(stimuli: StimulusRow[]): string {
+  return `<details><summary>Files</summary><ul>${stimuli
+    .map((s) => `<li>${escapeHtml(s.condition)} (${escapeHtml(s.variant)}): <a href="${s.urls.fap}" download>.fap</a> · <a href="${s.urls.csv}" download>.csv</a> · <a href="${s.urls.audio}" download>audio</a></li>`)
+    .join("")}</ul></details>`;
+}
+
+/** Two stimuli of a segment side by side on the participants' own player. */
+function previewUi(ctx: StudioCtx, box: HTMLElement, stimuli: StimulusRow[]): void {
+  if (!stimuli.length) {
+    box.innerHTML = '<p class="muted small">Generate stimuli to preview them on the two-head player.</p>';
+    return;
+  }
+  const options = stimuli.map((s) => `<option value="${s.id}">${escapeHtml(s.condition)} (${escapeHtml(s.variant)})</option>`).join("");
+  box.innerHTML = `<h4 style="margin:14px 0 4px">Preview</h4><div class="row">
+      <div><label for="pv-left">Left</label><select id="pv-left">${options}</select></div>
+      <div><label for="pv-right">Right</label><select id="pv-right">${options}</select></div>
+      <button class="btn btn-primary" id="pv-play" type="button" style="align-self:flex-end">Play both</button></div><div id="pv-msg" aria-live="polite"></div>`;
+  if (stimuli.length > 1) box.querySelector<HTMLSelectElement>("#pv-right")!.selectedIndex = 1;
+  let player: TwoHeadPlayer | null = null;
+  ctx.onLeave(() => player?.dispose());
+  box.querySelector("#pv-play")!.addEventListener("click", async (ev) => {
+    const byId = (sel: string) => stimuli.find((s) => s.id === Number(box.querySelector<HTMLSelectElement>(sel)!.value))!;
+    const l = byId("#pv-left");
+    const r = byId("#pv-right");
+    const track = (s: StimulusRow, side: string) => getJson<unknown>(s.urls.faps_json ?? `/api/stimuli/${s.id}/faps.json`).then((j) => FapTrack.fromJson(j, side));
+    try {
+      const [lt, rt, audio] = await Promise.all([track(l, "left"), track(r, "right"), loadAudio(l.urls.audio ?? `/api/stimuli/${l.id}/audio.wav`)]);
+      player ??= new TwoHeadPlayer(ctx.main.querySelector<HTMLElement>("#preview-player")!);
+      player.load({ left: lt, right: rt, audio });
+      await player.play((ev as MouseEvent).timeStamp);
+    } catch (err) {
+      box.querySelector("#pv-msg")!.innerHTML = banner("error", (err as Error).message);
+    }
+  });
+}
