@@ -27,8 +27,16 @@ from backend.studies.models import Study
 
 router = APIRouter(prefix="/api/studies", tags=["reports"])
 
-CsvTable = Literal["all", "confusion_counts", "scores", "ttests", "bradley_terry",
-                   "position_bias", "participants", "ballots"]
+CsvTable = Literal[
+    "all",
+    "confusion_counts",
+    "scores",
+    "ttests",
+    "bradley_terry",
+    "position_bias",
+    "participants",
+    "ballots",
+]
 
 
 def ballot_columns(*, session: Session, study: Study) -> dict[str, list]:
@@ -36,21 +44,42 @@ def ballot_columns(*, session: Session, study: Study) -> dict[str, list]:
     labels = [b.label for b in study.blocks]
     orders = ordering.block_orders(len(labels)) if labels else [()]
     rows = session.execute(
-        select(ParticipantSession.ordinal, ParticipantSession.group, Ballot.block_position,
-               Ballot.left_condition, Ballot.right_condition, Ballot.choice,
-               Ballot.trial_index, Ballot.response_ms, Ballot.kind, Ballot.plays,
-               Ballot.expected)
+        select(
+            ParticipantSession.ordinal,
+            ParticipantSession.group,
+            Ballot.block_position,
+            Ballot.left_condition,
+            Ballot.right_condition,
+            Ballot.choice,
+            Ballot.trial_index,
+            Ballot.response_ms,
+            Ballot.kind,
+            Ballot.plays,
+            Ballot.expected,
+        )
         .join(ParticipantSession, Ballot.session_id == ParticipantSession.id)
         .where(ParticipantSession.study_id == study.id)
         .order_by(ParticipantSession.ordinal, Ballot.trial_index)
     ).all()
     # position of design block b in group g's session order, 1-based
     in_session = [{b: k + 1 for k, b in enumerate(row)} for row in orders]
-    cols: dict[str, list] = {name: [] for name in (
-        "participant", "block", "left", "right", "choice", "trial_index", "response_ms",
-        "kind", "plays", "block_position", "expected")}
-    for (ordinal, group, block, left, right, choice, index, rt, kind, plays,
-         expected) in rows:
+    cols: dict[str, list] = {
+        name: []
+        for name in (
+            "participant",
+            "block",
+            "left",
+            "right",
+            "choice",
+            "trial_index",
+            "response_ms",
+            "kind",
+            "plays",
+            "block_position",
+            "expected",
+        )
+    }
+    for ordinal, group, block, left, right, choice, index, rt, kind, plays, expected in rows:
         cols["participant"].append(f"P{ordinal}")
         cols["block"].append(labels[block])
         cols["left"].append(left)
@@ -69,11 +98,19 @@ def study_report(*, session: Session, study: Study) -> dict:
     columns = ballot_columns(session=session, study=study)
     if not columns["participant"]:
         raise Conflict(f"study {study.slug!r} has no ballots yet: nothing to report")
-    report = build_report(columns, conditions=list(study.conditions),
-                          block_order=[b.label for b in study.blocks],
-                          exclusion_rules=study.exclusions)
-    report["study"] = {"id": study.id, "slug": study.slug, "title": study.title,
-                       "question": study.question, "status": study.status}
+    report = build_report(
+        columns,
+        conditions=list(study.conditions),
+        block_order=[b.label for b in study.blocks],
+        exclusion_rules=study.exclusions,
+    )
+    report["study"] = {
+        "id": study.id,
+        "slug": study.slug,
+        "title": study.title,
+        "question": study.question,
+        "status": study.status,
+    }
     return report
 
 
@@ -84,16 +121,21 @@ def get_report(study: CurrentStudy, session: SessionDep) -> dict:
 
 
 @router.get("/{study_id}/report.csv", response_class=PlainTextResponse)
-def get_report_csv(study: CurrentStudy, session: SessionDep,
-                   table: Annotated[CsvTable, Query()] = "all") -> PlainTextResponse:
+def get_report_csv(
+    study: CurrentStudy, session: SessionDep, table: Annotated[CsvTable, Query()] = "all"
+) -> PlainTextResponse:
     """One table of the report as CSV (``all``: every table, each after a ``# name`` line)."""
     if table == "ballots":
         columns = ballot_columns(session=session, study=study)
         if not columns["participant"]:
             raise Conflict(f"study {study.slug!r} has no ballots yet")
-        text = ballots_to_csv(ballots_from_columns(
-            columns, conditions=list(study.conditions),
-            block_order=[b.label for b in study.blocks]))
+        text = ballots_to_csv(
+            ballots_from_columns(
+                columns,
+                conditions=list(study.conditions),
+                block_order=[b.label for b in study.blocks],
+            )
+        )
     else:
         tables = report_to_csv(study_report(session=session, study=study))
         if table == "all":
@@ -104,8 +146,11 @@ def get_report_csv(study: CurrentStudy, session: SessionDep,
                 raise NotFound(f"the report has no table {table!r}")
             text = tables[name]
     filename = f"{study.slug}-{table}.csv"
-    return PlainTextResponse(text, media_type="text/csv; charset=utf-8", headers={
-        "Content-Disposition": f'attachment; filename="{filename}"'})
+    return PlainTextResponse(
+        text,
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )
 
 
 @router.get("/{study_id}/report.html", response_class=HTMLResponse)

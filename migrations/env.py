@@ -23,8 +23,12 @@ def _url() -> str:
 
 def run_migrations_offline() -> None:
     url = _url()
-    context.configure(url=url, target_metadata=target_metadata, literal_binds=True,
-                      render_as_batch=url.startswith("sqlite"))
+    context.configure(
+        url=url,
+        target_metadata=target_metadata,
+        literal_binds=True,
+        render_as_batch=url.startswith("sqlite"),
+    )
     with context.begin_transaction():
         context.run_migrations()
 
@@ -32,11 +36,17 @@ def run_migrations_offline() -> None:
 def run_migrations_online() -> None:
     url = _url()
     # SQLite gets the same pragmas as the app (WAL, foreign keys); no pooling either way.
-    engine = (make_engine(url, poolclass=pool.NullPool) if url.startswith("sqlite")
-              else create_engine(url, poolclass=pool.NullPool))
+    engine = (
+        make_engine(url, poolclass=pool.NullPool)
+        if url.startswith("sqlite")
+        else create_engine(url, poolclass=pool.NullPool)
+    )
     with engine.connect() as connection:
-        context.configure(connection=connection, target_metadata=target_metadata,
-                          render_as_batch=url.startswith("sqlite"))
+        context.configure(
+            connection=connection,
+            target_metadata=target_metadata,
+            render_as_batch=url.startswith("sqlite"),
+        )
         with context.begin_transaction():
             context.run_migrations()
     engine.dispose()

@@ -43,14 +43,23 @@ def _secure(request: Request) -> bool:
 def login(body: LoginIn, request: Request, response: Response, session: SessionDep) -> LoginOut:
     limit(request, LOGIN)
     user = service.authenticate(session=session, email=body.email, password=body.password)
-    token, raw = service.issue_token(session=session, user=user, kind="session",
-                                     lifetime=service.SESSION_LIFETIME)
+    token, raw = service.issue_token(
+        session=session, user=user, kind="session", lifetime=service.SESSION_LIFETIME
+    )
     max_age = int(service.SESSION_LIFETIME.total_seconds())
     secure = _secure(request)
-    response.set_cookie(SESSION_COOKIE, raw, max_age=max_age, httponly=True, samesite="lax",
-                        secure=secure, path="/")
-    response.set_cookie(CSRF_COOKIE, token.csrf_token, max_age=max_age, httponly=False,
-                        samesite="lax", secure=secure, path="/")
+    response.set_cookie(
+        SESSION_COOKIE, raw, max_age=max_age, httponly=True, samesite="lax", secure=secure, path="/"
+    )
+    response.set_cookie(
+        CSRF_COOKIE,
+        token.csrf_token,
+        max_age=max_age,
+        httponly=False,
+        samesite="lax",
+        secure=secure,
+        path="/",
+    )
     return LoginOut(user=UserOut.model_validate(user), csrf_token=token.csrf_token)
 
 
@@ -70,16 +79,25 @@ def me(user: CurrentUser) -> UserOut:
 
 @router.get("/auth/tokens", response_model=list[TokenOut])
 def list_tokens(user: CurrentUser, session: SessionDep) -> list[TokenOut]:
-    return [TokenOut.model_validate(t) for t in service.list_api_tokens(session=session,
-                                                                        user=user)]
+    return [TokenOut.model_validate(t) for t in service.list_api_tokens(session=session, user=user)]
 
 
 @router.post("/auth/tokens", response_model=TokenCreated, status_code=201)
 def create_token(body: TokenCreate, user: CurrentUser, session: SessionDep) -> TokenCreated:
-    token, raw = service.issue_token(session=session, user=user, kind="api", name=body.name,
-                                     lifetime=timedelta(days=body.expires_days))
-    return TokenCreated(id=token.id, name=token.name, created_at=token.created_at,
-                        expires_at=token.expires_at, token=raw)
+    token, raw = service.issue_token(
+        session=session,
+        user=user,
+        kind="api",
+        name=body.name,
+        lifetime=timedelta(days=body.expires_days),
+    )
+    return TokenCreated(
+        id=token.id,
+        name=token.name,
+        created_at=token.created_at,
+        expires_at=token.expires_at,
+        token=raw,
+    )
 
 
 @router.delete("/auth/tokens/{token_id}", status_code=204)
@@ -95,18 +113,30 @@ def list_users(_admin: AdminUser, session: SessionDep) -> list[UserOut]:
 
 
 @router.post("/users", response_model=UserOut, status_code=201, tags=["users"])
-def create_user(body: UserCreate, _admin: AdminUser, request: Request,
-                session: SessionDep) -> UserOut:
-    user = service.create_user(session=session, email=body.email, password=body.password,
-                               role=body.role, cheap_hash=_cheap(request))
+def create_user(
+    body: UserCreate, _admin: AdminUser, request: Request, session: SessionDep
+) -> UserOut:
+    user = service.create_user(
+        session=session,
+        email=body.email,
+        password=body.password,
+        role=body.role,
+        cheap_hash=_cheap(request),
+    )
     return UserOut.model_validate(user)
 
 
 @router.patch("/users/{user_id}", response_model=UserOut, tags=["users"])
-def update_user(user_id: int, body: UserUpdate, _admin: AdminUser, request: Request,
-                session: SessionDep) -> UserOut:
+def update_user(
+    user_id: int, body: UserUpdate, _admin: AdminUser, request: Request, session: SessionDep
+) -> UserOut:
     user = service.get_user(session=session, user_id=user_id)
-    user = service.update_user(session=session, user=user, role=body.role,
-                               is_active=body.is_active, password=body.password,
-                               cheap_hash=_cheap(request))
+    user = service.update_user(
+        session=session,
+        user=user,
+        role=body.role,
+        is_active=body.is_active,
+        password=body.password,
+        cheap_hash=_cheap(request),
+    )
     return UserOut.model_validate(user)

@@ -27,8 +27,10 @@ class UserOut(BaseModel):
 
 class LoginOut(BaseModel):
     user: UserOut
-    csrf_token: str = Field(description="Send it back as the X-CSRF-Token header on unsafe "
-                            "requests (also readable from the vispro_csrf cookie).")
+    csrf_token: str = Field(
+        description="Send it back as the X-CSRF-Token header on unsafe "
+        "requests (also readable from the vispro_csrf cookie)."
+    )
 
 
 class UserCreate(BaseModel):

@@ -34,8 +34,9 @@ def normalise_email(email: str) -> str:
     return email.strip().lower()
 
 
-def create_user(*, session: Session, email: str, password: str, role: str,
-                cheap_hash: bool = False) -> User:
+def create_user(
+    *, session: Session, email: str, password: str, role: str, cheap_hash: bool = False
+) -> User:
     if role not in ROLES:
         raise InvalidInput(f"role must be one of {', '.join(ROLES)}, not {role!r}")
     if len(password) < MIN_PASSWORD_LENGTH:
@@ -68,9 +69,15 @@ def list_users(*, session: Session) -> list[User]:
     return list(session.scalars(select(User).order_by(User.id)))
 
 
-def update_user(*, session: Session, user: User, role: str | None = None,
-                is_active: bool | None = None, password: str | None = None,
-                cheap_hash: bool = False) -> User:
+def update_user(
+    *,
+    session: Session,
+    user: User,
+    role: str | None = None,
+    is_active: bool | None = None,
+    password: str | None = None,
+    cheap_hash: bool = False,
+) -> User:
     if role is not None:
         if role not in ROLES:
             raise InvalidInput(f"role must be one of {', '.join(ROLES)}")
@@ -92,7 +99,8 @@ def update_user(*, session: Session, user: User, role: str | None = None,
 
 def _refuse_last_admin(*, session: Session, user: User) -> None:
     admins = session.scalar(
-        select(func.count()).select_from(User)
+        select(func.count())
+        .select_from(User)
         .where(User.role == "admin", User.is_active.is_(True), User.id != user.id)
     )
     if not admins:
@@ -136,12 +144,16 @@ def authenticate(*, session: Session, email: str, password: str) -> User:
     return user
 
 
-def issue_token(*, session: Session, user: User, kind: str, lifetime: timedelta,
-                name: str | None = None) -> tuple[AuthToken, str]:
+def issue_token(
+    *, session: Session, user: User, kind: str, lifetime: timedelta, name: str | None = None
+) -> tuple[AuthToken, str]:
     """Create a login; returns the row and the raw secret (shown once)."""
     raw = secrets.token_urlsafe(32)
     token = AuthToken(
-        user_id=user.id, kind=kind, token_hash=_digest(raw), name=name,
+        user_id=user.id,
+        kind=kind,
+        token_hash=_digest(raw),
+        name=name,
         csrf_token=secrets.token_urlsafe(32) if kind == "session" else None,
         expires_at=utcnow() + lifetime,
     )
@@ -166,10 +178,13 @@ def revoke_token(*, session: Session, token: AuthToken) -> None:
 
 
 def list_api_tokens(*, session: Session, user: User) -> list[AuthToken]:
-    return list(session.scalars(
-        select(AuthToken).where(AuthToken.user_id == user.id, AuthToken.kind == "api")
-        .order_by(AuthToken.id)
-    ))
+    return list(
+        session.scalars(
+            select(AuthToken)
+            .where(AuthToken.user_id == user.id, AuthToken.kind == "api")
+            .order_by(AuthToken.id)
+        )
+    )
 
 
 def get_api_token(*, session: Session, user: User, token_id: int) -> AuthToken:

@@ -42,13 +42,17 @@ def _migrate(settings) -> None:
     try:
         migrations.upgrade(settings.resolved_database_url)
     except Exception as exc:  # an unreachable database, a failed revision
-        raise VisproError(f"applying the migrations to {settings.resolved_database_url} "
-                          f"failed: {exc}") from exc
+        raise VisproError(
+            f"applying the migrations to {settings.resolved_database_url} failed: {exc}"
+        ) from exc
 
 
 def _add_data_dir(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data-dir", default=None,
-                        help="data directory (default: VISPRO_DATA_DIR or ./vispro-data)")
+    parser.add_argument(
+        "--data-dir",
+        default=None,
+        help="data directory (default: VISPRO_DATA_DIR or ./vispro-data)",
+    )
 
 
 # --------------------------------------------------------------------------- commands
@@ -76,10 +80,13 @@ def cmd_serve(args) -> int:
         handle = start_embedded_worker(settings)
     try:
         app = create_app(settings)
-        print(f"vispro: serving on http://{args.host}:{args.port} (data: {settings.data_dir})",
-              flush=True)
-        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level,
-                    proxy_headers=True)
+        print(
+            f"vispro: serving on http://{args.host}:{args.port} (data: {settings.data_dir})",
+            flush=True,
+        )
+        uvicorn.run(
+            app, host=args.host, port=args.port, log_level=args.log_level, proxy_headers=True
+        )
     finally:
         if handle is not None:
             handle.stop()
@@ -105,8 +112,9 @@ def _read_password(args) -> str:
         if getpass.getpass("again: ") != password:
             raise VisproError("the two passwords differ")
     else:
-        raise VisproError("no terminal to ask for the password: pass --password-stdin and "
-                          "pipe it in")
+        raise VisproError(
+            "no terminal to ask for the password: pass --password-stdin and pipe it in"
+        )
     return password
 
 
@@ -121,8 +129,9 @@ def cmd_createuser(args) -> int:
     engine = make_engine(settings.resolved_database_url)
     try:
         with make_sessionmaker(engine)() as session:
-            user = service.create_user(session=session, email=args.email, password=password,
-                                       role=args.role)
+            user = service.create_user(
+                session=session, email=args.email, password=password, role=args.role
+            )
             print(f"created {user.role} {user.email} (id {user.id})")
     except DomainError as exc:
         raise VisproError(exc.message) from None
@@ -150,12 +159,14 @@ def prepare_demo(settings, *, host: str, port: int) -> dict:
             if user is None or not login_file.is_file():
                 password = secrets.token_urlsafe(12)
                 if user is None:
-                    user = auth_service.create_user(session=session, email=DEMO_EMAIL,
-                                                    password=password, role="experimenter")
+                    user = auth_service.create_user(
+                        session=session, email=DEMO_EMAIL, password=password, role="experimenter"
+                    )
                 else:
                     auth_service.update_user(session=session, user=user, password=password)
-                write_text_atomic(login_file, json.dumps({"email": DEMO_EMAIL,
-                                                          "password": password}))
+                write_text_atomic(
+                    login_file, json.dumps({"email": DEMO_EMAIL, "password": password})
+                )
                 os.chmod(login_file, 0o600)
             else:
                 password = json.loads(login_file.read_text())["password"]
@@ -164,16 +175,28 @@ def prepare_demo(settings, *, host: str, port: int) -> dict:
                 from backend.captures.demo import build_demo_media
 
                 media = build_demo_media(session=session, settings=settings, owner_id=user.id)
-                blocks = [BlockIn(label=f"S{k + 1}", segment_id=segment_id,
-                                  stimuli=dict(stimuli))
-                          for k, (segment_id, stimuli) in enumerate(media.segments[:2])]
-                study = study_service.create_study(session=session, owner=user, study_in=(
-                    StudyCreate(title="Visual prosody demo", slug=DEMO_SLUG,
-                                blocks=blocks, practice_trials=2, attention_checks=1,
-                                completion_code="VISPRO-DEMO")))
+                blocks = [
+                    BlockIn(label=f"S{k + 1}", segment_id=segment_id, stimuli=dict(stimuli))
+                    for k, (segment_id, stimuli) in enumerate(media.segments[:2])
+                ]
+                study = study_service.create_study(
+                    session=session,
+                    owner=user,
+                    study_in=(
+                        StudyCreate(
+                            title="Visual prosody demo",
+                            slug=DEMO_SLUG,
+                            blocks=blocks,
+                            practice_trials=2,
+                            attention_checks=1,
+                            completion_code="VISPRO-DEMO",
+                        )
+                    ),
+                )
             if study.status != "open":
-                study = study_service.publish_study(session=session, study=study,
-                                                    media_root=settings.media_dir)
+                study = study_service.publish_study(
+                    session=session, study=study, media_root=settings.media_dir
+                )
             return {
                 "participant_link": f"http://{host}:{port}/study/{study.slug}",
                 "slug": study.slug,
@@ -197,8 +220,10 @@ def cmd_demo(args) -> int:
         print(f"study slug:       {info['slug']}")
         print(f"studio:           {info['studio_link']}")
         print(f"login:            {info['login']['email']} / {info['login']['password']}")
-        print(f"then:             vispro serve --data-dir {settings.data_dir} "
-              f"--host {args.host} --port {args.port}")
+        print(
+            f"then:             vispro serve --data-dir {settings.data_dir} "
+            f"--host {args.host} --port {args.port}"
+        )
     return 0
 
 
@@ -214,10 +239,14 @@ def register(subparsers) -> None:
     _add_data_dir(p)
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
-    p.add_argument("--no-worker", action="store_true",
-                   help="do not start the embedded worker (run `vispro worker` instead)")
-    p.add_argument("--log-level", default="info",
-                   choices=["critical", "error", "warning", "info", "debug"])
+    p.add_argument(
+        "--no-worker",
+        action="store_true",
+        help="do not start the embedded worker (run `vispro worker` instead)",
+    )
+    p.add_argument(
+        "--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"]
+    )
     p.set_defaults(func=cmd_serve)
 
     p = subparsers.add_parser("worker", help="run job workers (until SIGINT/SIGTERM)")
@@ -228,8 +257,11 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("createuser", help="create a user (e.g. the first admin)")
     p.add_argument("email")
     p.add_argument("--role", choices=["admin", "experimenter"], required=True)
-    p.add_argument("--password-stdin", action="store_true",
-                   help="read the password from the first line of stdin")
+    p.add_argument(
+        "--password-stdin",
+        action="store_true",
+        help="read the password from the first line of stdin",
+    )
     _add_data_dir(p)
     p.set_defaults(func=cmd_createuser)
 

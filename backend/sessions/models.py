@@ -24,13 +24,11 @@ class ParticipantSession(Base):
     __tablename__ = "participant_sessions"
     __table_args__ = (
         UniqueConstraint("study_id", "ordinal", name="uq_participant_sessions_ordinal"),
-        UniqueConstraint("study_id", "external_id",
-                         name="uq_participant_sessions_external_id"),
+        UniqueConstraint("study_id", "external_id", name="uq_participant_sessions_external_id"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"),
-                                          index=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
     #: participant number within the study (1-based); the seed derives from it
     ordinal: Mapped[int] = mapped_column(Integer)
     #: the capability in the participant's link; random, 256 bits
@@ -45,8 +43,7 @@ class ParticipantSession(Base):
     status: Mapped[str] = mapped_column(String(12), default="active")
     started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     last_seen_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True),
-                                                          nullable=True)
+    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     completion_code: Mapped[str | None] = mapped_column(String(64), nullable=True)
 
     ballots: Mapped[list[Ballot]] = relationship(

@@ -11,7 +11,10 @@ TOKEN_PATTERN = r"^[A-Za-z0-9_\-]{16,64}$"
 
 class SessionStart(BaseModel):
     external_id: str | None = Field(
-        default=None, min_length=1, max_length=200, pattern=r"^[^\x00-\x1f\x7f]+$",
+        default=None,
+        min_length=1,
+        max_length=200,
+        pattern=r"^[^\x00-\x1f\x7f]+$",
         description="a panel's participant id; the same id again resumes the same session",
     )
 

@@ -12,8 +12,9 @@ from backend.studies import service
 from backend.studies.models import Study
 
 
-def get_study_or_404(user: ExperimenterUser, session: SessionDep,
-                     study_id: Annotated[int, Path(ge=1, le=2**31 - 1)]) -> Study:
+def get_study_or_404(
+    user: ExperimenterUser, session: SessionDep, study_id: Annotated[int, Path(ge=1, le=2**31 - 1)]
+) -> Study:
     return service.get_study(session=session, study_id=study_id, user=user)
 
 

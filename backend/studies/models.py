@@ -44,8 +44,7 @@ class Study(Base):
     #: sessions handed out so far; incremented atomically to number participants
     session_counter: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    published_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True),
-                                                          nullable=True)
+    published_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     closed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
     blocks: Mapped[list[StudyBlock]] = relationship(
@@ -63,8 +62,7 @@ class StudyBlock(Base):
     __table_args__ = (UniqueConstraint("study_id", "position"),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"),
-                                          index=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
     position: Mapped[int] = mapped_column(Integer)
     label: Mapped[str] = mapped_column(String(100))
     segment_id: Mapped[int | None] = mapped_column(
@@ -84,8 +82,9 @@ class BlockStimulus(Base):
     __table_args__ = (UniqueConstraint("block_id", "condition"),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    block_id: Mapped[int] = mapped_column(ForeignKey("study_blocks.id", ondelete="CASCADE"),
-                                          index=True)
+    block_id: Mapped[int] = mapped_column(
+        ForeignKey("study_blocks.id", ondelete="CASCADE"), index=True
+    )
     condition: Mapped[str] = mapped_column(String(64))
     stimulus_id: Mapped[int] = mapped_column(ForeignKey("stimuli.id"), index=True)
 
@@ -99,8 +98,7 @@ class StudyPair(Base):
     __table_args__ = (UniqueConstraint("study_id", "position"),)
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"),
-                                          index=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
     position: Mapped[int] = mapped_column(Integer)
     left_condition: Mapped[str] = mapped_column(String(64))
     right_condition: Mapped[str] = mapped_column(String(64))

@@ -135,26 +135,44 @@ def build_trials(design: Design, *, seed: int, group: int) -> list[Trial]:
     specs: list[tuple[str, BlockDesign, str, str, bool, bool, str | None]] = []
 
     first = block_order[0]
-    for left, right in rng.sample(design.pairs, k=min(design.practice_trials,
-                                                       len(design.pairs))):
+    for left, right in rng.sample(design.pairs, k=min(design.practice_trials, len(design.pairs))):
         specs.append((KIND_PRACTICE, first, left, right, False, False, None))
 
     for block in block_order:
-        chunk = [(KIND_MAIN, block, left, right, False, False, None)
-                 for left, right in rng.sample(design.pairs, k=len(design.pairs))]
+        chunk = [
+            (KIND_MAIN, block, left, right, False, False, None)
+            for left, right in rng.sample(design.pairs, k=len(design.pairs))
+        ]
         if design.attention_checks and design.attention_condition:
             cond = design.attention_condition
             for _ in range(design.attention_checks):
                 frozen_left = rng.random() < 0.5
-                check = (KIND_ATTENTION, block, cond, cond, frozen_left, not frozen_left,
-                         "right" if frozen_left else "left")
+                check = (
+                    KIND_ATTENTION,
+                    block,
+                    cond,
+                    cond,
+                    frozen_left,
+                    not frozen_left,
+                    "right" if frozen_left else "left",
+                )
                 chunk.insert(rng.randint(1, len(chunk)), check)
         specs.extend(chunk)
 
     return [
-        Trial(index=i, kind=kind, block_position=block.position, block_id=block.block_id,
-              block_label=block.label, left=left, right=right,
-              left_stimulus_id=block.stimuli[left], right_stimulus_id=block.stimuli[right],
-              left_frozen=lf, right_frozen=rf, expected=expected)
+        Trial(
+            index=i,
+            kind=kind,
+            block_position=block.position,
+            block_id=block.block_id,
+            block_label=block.label,
+            left=left,
+            right=right,
+            left_stimulus_id=block.stimuli[left],
+            right_stimulus_id=block.stimuli[right],
+            left_frozen=lf,
+            right_frozen=rf,
+            expected=expected,
+        )
         for i, (kind, block, left, right, lf, rf, expected) in enumerate(specs)
     ]

@@ -60,8 +60,9 @@ def delete_study(study: CurrentStudy, session: SessionDep) -> Response:
 @router.post("/{study_id}/publish", response_model=StudyOut)
 def publish_study(study: CurrentStudy, request: Request, session: SessionDep) -> StudyOut:
     media_root = request.app.state.settings.media_dir
-    return service.study_out(service.publish_study(session=session, study=study,
-                                                   media_root=media_root))
+    return service.study_out(
+        service.publish_study(session=session, study=study, media_root=media_root)
+    )
 
 
 @router.post("/{study_id}/close", response_model=StudyOut)
@@ -70,8 +71,9 @@ def close_study(study: CurrentStudy, session: SessionDep) -> StudyOut:
 
 
 @router.get("/{study_id}/orders/{participant}", response_model=OrderOut)
-def get_order(study: CurrentStudy, session: SessionDep,
-              participant: Annotated[int, Path(ge=1, le=1_000_000)]) -> OrderOut:
+def get_order(
+    study: CurrentStudy, session: SessionDep, participant: Annotated[int, Path(ge=1, le=1_000_000)]
+) -> OrderOut:
     """The trial order of participant n (1-based), like the thesis's Table 3."""
     return service.order_for(session=session, study=study, participant=participant)
 
@@ -84,10 +86,23 @@ def get_progress(study: CurrentStudy, request: Request, session: SessionDep) -> 
 
 @router.get("/{study_id}/participants", response_model=list[ParticipantOut])
 def list_participants(study: CurrentStudy, session: SessionDep) -> list[ParticipantOut]:
-    rows = session.scalars(select(ParticipantSession).where(
-        ParticipantSession.study_id == study.id).order_by(ParticipantSession.ordinal))
-    return [ParticipantOut(
-        session_id=r.id, participant=r.ordinal, external_id=r.external_id, group=r.group,
-        status=r.status, answered=r.answered, trial_count=r.trial_count,
-        started_at=r.started_at.isoformat(), last_seen_at=r.last_seen_at.isoformat(),
-        completed_at=r.completed_at.isoformat() if r.completed_at else None) for r in rows]
+    rows = session.scalars(
+        select(ParticipantSession)
+        .where(ParticipantSession.study_id == study.id)
+        .order_by(ParticipantSession.ordinal)
+    )
+    return [
+        ParticipantOut(
+            session_id=r.id,
+            participant=r.ordinal,
+            external_id=r.external_id,
+            group=r.group,
+            status=r.status,
+            answered=r.answered,
+            trial_count=r.trial_count,
+            started_at=r.started_at.isoformat(),
+            last_seen_at=r.last_seen_at.isoformat(),
+            completed_at=r.completed_at.isoformat() if r.completed_at else None,
+        )
+        for r in rows
+    ]

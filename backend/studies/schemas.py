@@ -42,13 +42,15 @@ class StudyDesignFields(BaseModel):
     conditions: list[str] | None = Field(default=None, min_length=1, max_length=16)
     blocks: list[BlockIn] | None = Field(default=None, max_length=50)
     pairs: list[PairIn] | None = Field(
-        default=None, max_length=1024,
+        default=None,
+        max_length=1024,
         description="ordered pairs shown in every block; omitted: all ordered pairs "
         "including identical ones (16 for 4 conditions)",
     )
     practice_trials: int | None = Field(default=None, ge=0, le=20)
-    attention_checks: int | None = Field(default=None, ge=0, le=10,
-                                         description="attention checks per block")
+    attention_checks: int | None = Field(
+        default=None, ge=0, le=10, description="attention checks per block"
+    )
     max_replays: int | None = Field(default=None, ge=0, le=20)
 
 
@@ -57,8 +59,7 @@ class StudyCreate(StudyDesignFields):
     slug: str | None = Field(default=None, pattern=SLUG_PATTERN)
     participant_target: int | None = Field(default=None, ge=1, le=1_000_000)
     completion_code: str | None = Field(default=None, min_length=1, max_length=64)
-    redirect_url: str | None = Field(default=None, max_length=2000,
-                                     pattern=r"^https?://[^\s]+$")
+    redirect_url: str | None = Field(default=None, max_length=2000, pattern=r"^https?://[^\s]+$")
     exclusions: ExclusionRulesIn | None = None
 
 
@@ -68,8 +69,7 @@ class StudyUpdate(StudyDesignFields):
     title: str | None = Field(default=None, min_length=1, max_length=200)
     participant_target: int | None = Field(default=None, ge=1, le=1_000_000)
     completion_code: str | None = Field(default=None, min_length=1, max_length=64)
-    redirect_url: str | None = Field(default=None, max_length=2000,
-                                     pattern=r"^https?://[^\s]+$")
+    redirect_url: str | None = Field(default=None, max_length=2000, pattern=r"^https?://[^\s]+$")
     exclusions: ExclusionRulesIn | None = None
 
 

@@ -41,8 +41,15 @@ from backend.studies.schemas import (
     StudyUpdate,
 )
 
-DESIGN_FIELDS = ("question", "conditions", "blocks", "pairs", "practice_trials",
-                 "attention_checks", "max_replays")
+DESIGN_FIELDS = (
+    "question",
+    "conditions",
+    "blocks",
+    "pairs",
+    "practice_trials",
+    "attention_checks",
+    "max_replays",
+)
 
 
 # --------------------------------------------------------------------------- reading
@@ -80,8 +87,12 @@ def attention_condition(study: Study) -> str | None:
 def design_of(study: Study) -> ordering.Design:
     return ordering.Design(
         blocks=tuple(
-            ordering.BlockDesign(position=b.position, block_id=b.id, label=b.label,
-                                 stimuli={s.condition: s.stimulus_id for s in b.stimuli})
+            ordering.BlockDesign(
+                position=b.position,
+                block_id=b.id,
+                label=b.label,
+                stimuli={s.condition: s.stimulus_id for s in b.stimuli},
+            )
             for b in study.blocks
         ),
         pairs=tuple((p.left_condition, p.right_condition) for p in study.pairs),
@@ -93,25 +104,43 @@ def design_of(study: Study) -> ordering.Design:
 
 def trials_per_session(study: Study) -> int:
     n_pairs = len(study.pairs)
-    return (min(study.practice_trials, n_pairs)
-            + len(study.blocks) * (n_pairs + (study.attention_checks if n_pairs else 0)))
+    return min(study.practice_trials, n_pairs) + len(study.blocks) * (
+        n_pairs + (study.attention_checks if n_pairs else 0)
+    )
 
 
 def study_out(study: Study) -> StudyOut:
     return StudyOut(
-        id=study.id, owner_id=study.owner_id, title=study.title, slug=study.slug,
-        question=study.question, status=study.status, conditions=list(study.conditions),
-        blocks=[BlockOut(id=b.id, position=b.position, label=b.label, segment_id=b.segment_id,
-                         stimuli={s.condition: s.stimulus_id for s in b.stimuli})
-                for b in study.blocks],
+        id=study.id,
+        owner_id=study.owner_id,
+        title=study.title,
+        slug=study.slug,
+        question=study.question,
+        status=study.status,
+        conditions=list(study.conditions),
+        blocks=[
+            BlockOut(
+                id=b.id,
+                position=b.position,
+                label=b.label,
+                segment_id=b.segment_id,
+                stimuli={s.condition: s.stimulus_id for s in b.stimuli},
+            )
+            for b in study.blocks
+        ],
         pairs=[PairIn(left=p.left_condition, right=p.right_condition) for p in study.pairs],
-        practice_trials=study.practice_trials, attention_checks=study.attention_checks,
-        max_replays=study.max_replays, participant_target=study.participant_target,
-        completion_code=study.completion_code, redirect_url=study.redirect_url,
-        exclusions=ExclusionRulesIn(**study.exclusions), seed=study.seed,
+        practice_trials=study.practice_trials,
+        attention_checks=study.attention_checks,
+        max_replays=study.max_replays,
+        participant_target=study.participant_target,
+        completion_code=study.completion_code,
+        redirect_url=study.redirect_url,
+        exclusions=ExclusionRulesIn(**study.exclusions),
+        seed=study.seed,
         trials_per_session=trials_per_session(study),
         participant_link=f"/study/{study.slug}",
-        created_at=study.created_at, published_at=study.published_at,
+        created_at=study.created_at,
+        published_at=study.published_at,
         closed_at=study.closed_at,
     )
 
@@ -143,13 +172,17 @@ def _set_pairs(study: Study, pairs: list[PairIn] | None) -> None:
         for left, right in wanted:
             for name in (left, right):
                 if name not in known:
-                    raise InvalidInput(f"pair ({left}, {right}) uses {name!r}, which is not "
-                                       f"one of the study's conditions {study.conditions}")
+                    raise InvalidInput(
+                        f"pair ({left}, {right}) uses {name!r}, which is not "
+                        f"one of the study's conditions {study.conditions}"
+                    )
         if len(set(wanted)) != len(wanted):
             raise InvalidInput("the pairs list an ordered pair twice")
     study.pairs.clear()
-    study.pairs.extend(StudyPair(position=i, left_condition=left, right_condition=right)
-                       for i, (left, right) in enumerate(wanted))
+    study.pairs.extend(
+        StudyPair(position=i, left_condition=left, right_condition=right)
+        for i, (left, right) in enumerate(wanted)
+    )
 
 
 def _set_blocks(session: Session, study: Study, blocks: list[BlockIn]) -> None:
@@ -159,24 +192,27 @@ def _set_blocks(session: Session, study: Study, blocks: list[BlockIn]) -> None:
     known = set(study.conditions)
     new_blocks = []
     for position, block_in in enumerate(blocks):
-        if block_in.segment_id is not None and session.get(Segment,
-                                                           block_in.segment_id) is None:
-            raise InvalidInput(f"block {block_in.label!r}: no segment with id "
-                               f"{block_in.segment_id}")
-        block = StudyBlock(position=position, label=block_in.label,
-                           segment_id=block_in.segment_id)
+        if block_in.segment_id is not None and session.get(Segment, block_in.segment_id) is None:
+            raise InvalidInput(
+                f"block {block_in.label!r}: no segment with id {block_in.segment_id}"
+            )
+        block = StudyBlock(position=position, label=block_in.label, segment_id=block_in.segment_id)
         for condition, stimulus_id in block_in.stimuli.items():
             if condition not in known:
-                raise InvalidInput(f"block {block_in.label!r}: {condition!r} is not one of the "
-                                   f"study's conditions {study.conditions}")
+                raise InvalidInput(
+                    f"block {block_in.label!r}: {condition!r} is not one of the "
+                    f"study's conditions {study.conditions}"
+                )
             stimulus = session.get(Stimulus, stimulus_id)
             if stimulus is None:
-                raise InvalidInput(f"block {block_in.label!r}: no stimulus with id "
-                                   f"{stimulus_id} (for {condition})")
+                raise InvalidInput(
+                    f"block {block_in.label!r}: no stimulus with id {stimulus_id} (for {condition})"
+                )
             if block_in.segment_id is not None and stimulus.segment_id != block_in.segment_id:
                 raise InvalidInput(
                     f"block {block_in.label!r}: stimulus {stimulus_id} belongs to segment "
-                    f"{stimulus.segment_id}, not to the block's segment {block_in.segment_id}")
+                    f"{stimulus.segment_id}, not to the block's segment {block_in.segment_id}"
+                )
             block.stimuli.append(BlockStimulus(condition=condition, stimulus_id=stimulus_id))
         new_blocks.append(block)
     study.blocks.clear()
@@ -196,8 +232,7 @@ def _apply_design(session: Session, study: Study, fields: dict, *, creating: boo
     if fields.get("blocks") is not None:
         _set_blocks(session, study, [BlockIn(**b) for b in fields["blocks"]])
     elif conditions_changed and not creating:
-        stale = [s for b in study.blocks for s in b.stimuli if s.condition not in
-                 study.conditions]
+        stale = [s for b in study.blocks for s in b.stimuli if s.condition not in study.conditions]
         for block in study.blocks:
             block.stimuli[:] = [s for s in block.stimuli if s not in stale]
     if fields.get("pairs") is not None:
@@ -212,13 +247,21 @@ def create_study(*, session: Session, owner: User, study_in: StudyCreate) -> Stu
     if session.scalar(select(Study.id).where(Study.slug == slug)) is not None:
         raise Conflict(f"the slug {slug!r} is taken; choose another")
     study = Study(
-        owner_id=owner.id, title=study_in.title, slug=slug,
-        question=DEFAULT_QUESTION, status="draft", conditions=list(DEFAULT_CONDITIONS),
-        practice_trials=2, attention_checks=1, max_replays=2,
+        owner_id=owner.id,
+        title=study_in.title,
+        slug=slug,
+        question=DEFAULT_QUESTION,
+        status="draft",
+        conditions=list(DEFAULT_CONDITIONS),
+        practice_trials=2,
+        attention_checks=1,
+        max_replays=2,
         participant_target=study_in.participant_target,
-        completion_code=study_in.completion_code, redirect_url=study_in.redirect_url,
+        completion_code=study_in.completion_code,
+        redirect_url=study_in.redirect_url,
         exclusions=(study_in.exclusions or ExclusionRulesIn()).model_dump(),
-        seed=secrets.randbits(31), session_counter=0,
+        seed=secrets.randbits(31),
+        session_counter=0,
     )
     with session.no_autoflush:
         _apply_design(session, study, fields, creating=True)
@@ -235,8 +278,10 @@ def update_study(*, session: Session, study: Study, study_in: StudyUpdate) -> St
     fields = study_in.model_dump(exclude_unset=True)
     design = {k: v for k, v in fields.items() if k in DESIGN_FIELDS}
     if design and study.status != "draft":
-        raise StudyLocked(f"study {study.slug!r} is {study.status}: its design "
-                          f"({', '.join(sorted(design))}) can change only while it is a draft")
+        raise StudyLocked(
+            f"study {study.slug!r} is {study.status}: its design "
+            f"({', '.join(sorted(design))}) can change only while it is a draft"
+        )
     for name in ("title", "participant_target", "completion_code", "redirect_url"):
         if name in fields:
             if name == "title" and fields[name] is None:
@@ -269,8 +314,9 @@ def publish_problems(*, session: Session, study: Study, media_root: Path) -> lis
     return problems
 
 
-def _stimulus_problem(session: Session, store: MediaStore, link: BlockStimulus,
-                      block: StudyBlock) -> str | None:
+def _stimulus_problem(
+    session: Session, store: MediaStore, link: BlockStimulus, block: StudyBlock
+) -> str | None:
     stimulus_id = link.stimulus_id
     stimulus = session.get(Stimulus, stimulus_id)
     where = f"block {block.label!r}, {link.condition}"
@@ -306,11 +352,16 @@ def close_study(*, session: Session, study: Study) -> Study:
 
 
 def delete_study(*, session: Session, study: Study) -> None:
-    started = session.scalar(select(func.count()).select_from(ParticipantSession)
-                             .where(ParticipantSession.study_id == study.id))
+    started = session.scalar(
+        select(func.count())
+        .select_from(ParticipantSession)
+        .where(ParticipantSession.study_id == study.id)
+    )
     if started:
-        raise Conflict(f"study {study.slug!r} has {started} participant sessions; close it "
-                       "instead of deleting it")
+        raise Conflict(
+            f"study {study.slug!r} has {started} participant sessions; close it "
+            "instead of deleting it"
+        )
     session.delete(study)
     session.commit()
 
@@ -328,8 +379,11 @@ def order_for(*, session: Session, study: Study, participant: int) -> OrderOut:
     if not study.blocks or not study.pairs:
         raise Conflict(f"study {study.slug!r} has no blocks or no pairs yet: no order to show")
     _require_stimuli(study)
-    existing = session.scalar(select(ParticipantSession).where(
-        ParticipantSession.study_id == study.id, ParticipantSession.ordinal == participant))
+    existing = session.scalar(
+        select(ParticipantSession).where(
+            ParticipantSession.study_id == study.id, ParticipantSession.ordinal == participant
+        )
+    )
     if existing is not None:
         seed, group, session_id = existing.seed, existing.group, existing.id
     else:
@@ -337,17 +391,29 @@ def order_for(*, session: Session, study: Study, participant: int) -> OrderOut:
         group = (participant - 1) % ordering.group_count(len(study.blocks))
         session_id = None
     trials = ordering.build_trials(design_of(study), seed=seed, group=group)
-    rows = ordering.block_orders(len(study.blocks))[group % ordering.group_count(
-        len(study.blocks))]
+    rows = ordering.block_orders(len(study.blocks))[group % ordering.group_count(len(study.blocks))]
     return OrderOut(
-        participant=participant, session_id=session_id, seed=seed, group=group,
+        participant=participant,
+        session_id=session_id,
+        seed=seed,
+        group=group,
         block_order=[study.blocks[i].label for i in rows],
-        trials=[OrderTrialOut(order=t.index + 1, trial_index=t.index, kind=t.kind,
-                              block=t.block_label, left=t.left, right=t.right,
-                              left_stimulus_id=t.left_stimulus_id,
-                              right_stimulus_id=t.right_stimulus_id,
-                              left_frozen=t.left_frozen, right_frozen=t.right_frozen,
-                              expected=t.expected) for t in trials],
+        trials=[
+            OrderTrialOut(
+                order=t.index + 1,
+                trial_index=t.index,
+                kind=t.kind,
+                block=t.block_label,
+                left=t.left,
+                right=t.right,
+                left_stimulus_id=t.left_stimulus_id,
+                right_stimulus_id=t.right_stimulus_id,
+                left_frozen=t.left_frozen,
+                right_frozen=t.right_frozen,
+                expected=t.expected,
+            )
+            for t in trials
+        ],
     )
 
 
@@ -356,8 +422,10 @@ def _require_stimuli(study: Study) -> None:
         have = {s.condition for s in block.stimuli}
         missing = [c for c in study.conditions if c not in have]
         if missing:
-            raise Conflict(f"block {block.label!r} has no stimulus for {', '.join(missing)}: "
-                           "no order to show yet")
+            raise Conflict(
+                f"block {block.label!r} has no stimulus for {', '.join(missing)}: "
+                "no order to show yet"
+            )
 
 
 # --------------------------------------------------------------------------- progress
@@ -366,9 +434,9 @@ def _require_stimuli(study: Study) -> None:
 def progress(*, session: Session, study: Study, slot_timeout_s: float) -> ProgressOut:
     stale_before = utcnow() - timedelta(seconds=slot_timeout_s)
     rows = session.execute(
-        select(ParticipantSession.status, ParticipantSession.group,
-               ParticipantSession.last_seen_at)
-        .where(ParticipantSession.study_id == study.id)
+        select(
+            ParticipantSession.status, ParticipantSession.group, ParticipantSession.last_seen_at
+        ).where(ParticipantSession.study_id == study.id)
     ).all()
     completed = [r for r in rows if r.status == "completed"]
     active = [r for r in rows if r.status == "active" and as_utc(r.last_seen_at) >= stale_before]
@@ -376,15 +444,24 @@ def progress(*, session: Session, study: Study, slot_timeout_s: float) -> Progre
     per_group = [0] * n_groups
     for r in completed:
         per_group[r.group % n_groups] += 1
-    kinds = Counter(dict(session.execute(
-        select(Ballot.kind, func.count()).join(ParticipantSession)
-        .where(ParticipantSession.study_id == study.id).group_by(Ballot.kind)
-    ).all()))
+    kinds = Counter(
+        dict(
+            session.execute(
+                select(Ballot.kind, func.count())
+                .join(ParticipantSession)
+                .where(ParticipantSession.study_id == study.id)
+                .group_by(Ballot.kind)
+            ).all()
+        )
+    )
     return ProgressOut(
-        status=study.status, participant_target=study.participant_target,
-        sessions_started=len(rows), sessions_completed=len(completed),
+        status=study.status,
+        participant_target=study.participant_target,
+        sessions_started=len(rows),
+        sessions_completed=len(completed),
         sessions_active=len(active),
         sessions_abandoned=len(rows) - len(completed) - len(active),
-        ballots=sum(kinds.values()), completed_per_group=per_group,
+        ballots=sum(kinds.values()),
+        completed_per_group=per_group,
         ballots_per_trial_kind={k: int(v) for k, v in sorted(kinds.items())},
     )

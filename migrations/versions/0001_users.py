@@ -39,8 +39,9 @@ def upgrade() -> None:
         sa.Column("name", sa.String(100), nullable=True),
         sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("expires_at", sa.DateTime(timezone=True), nullable=False),
-        sa.ForeignKeyConstraint(["user_id"], ["users.id"], ondelete="CASCADE",
-                                name="fk_auth_tokens_user_id_users"),
+        sa.ForeignKeyConstraint(
+            ["user_id"], ["users.id"], ondelete="CASCADE", name="fk_auth_tokens_user_id_users"
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_auth_tokens"),
         sa.UniqueConstraint("token_hash", name="uq_auth_tokens_token_hash"),
     )

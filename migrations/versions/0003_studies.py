@@ -54,10 +54,18 @@ def upgrade() -> None:
         sa.Column("position", sa.Integer(), nullable=False),
         sa.Column("label", sa.String(100), nullable=False),
         sa.Column("segment_id", sa.Integer(), nullable=True),
-        sa.ForeignKeyConstraint(["study_id"], ["studies.id"], ondelete="CASCADE",
-                                name="fk_study_blocks_study_id_studies"),
-        sa.ForeignKeyConstraint(["segment_id"], ["segments.id"], ondelete="SET NULL",
-                                name="fk_study_blocks_segment_id_segments"),
+        sa.ForeignKeyConstraint(
+            ["study_id"],
+            ["studies.id"],
+            ondelete="CASCADE",
+            name="fk_study_blocks_study_id_studies",
+        ),
+        sa.ForeignKeyConstraint(
+            ["segment_id"],
+            ["segments.id"],
+            ondelete="SET NULL",
+            name="fk_study_blocks_segment_id_segments",
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_study_blocks"),
         sa.UniqueConstraint("study_id", "position", name="uq_study_blocks_study_id"),
     )
@@ -69,10 +77,15 @@ def upgrade() -> None:
         sa.Column("block_id", sa.Integer(), nullable=False),
         sa.Column("condition", sa.String(64), nullable=False),
         sa.Column("stimulus_id", sa.Integer(), nullable=False),
-        sa.ForeignKeyConstraint(["block_id"], ["study_blocks.id"], ondelete="CASCADE",
-                                name="fk_block_stimuli_block_id_study_blocks"),
-        sa.ForeignKeyConstraint(["stimulus_id"], ["stimuli.id"],
-                                name="fk_block_stimuli_stimulus_id_stimuli"),
+        sa.ForeignKeyConstraint(
+            ["block_id"],
+            ["study_blocks.id"],
+            ondelete="CASCADE",
+            name="fk_block_stimuli_block_id_study_blocks",
+        ),
+        sa.ForeignKeyConstraint(
+            ["stimulus_id"], ["stimuli.id"], name="fk_block_stimuli_stimulus_id_stimuli"
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_block_stimuli"),
         sa.UniqueConstraint("block_id", "condition", name="uq_block_stimuli_block_id"),
     )
@@ -86,8 +99,9 @@ def upgrade() -> None:
         sa.Column("position", sa.Integer(), nullable=False),
         sa.Column("left_condition", sa.String(64), nullable=False),
         sa.Column("right_condition", sa.String(64), nullable=False),
-        sa.ForeignKeyConstraint(["study_id"], ["studies.id"], ondelete="CASCADE",
-                                name="fk_study_pairs_study_id_studies"),
+        sa.ForeignKeyConstraint(
+            ["study_id"], ["studies.id"], ondelete="CASCADE", name="fk_study_pairs_study_id_studies"
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_study_pairs"),
         sa.UniqueConstraint("study_id", "position", name="uq_study_pairs_study_id"),
     )
@@ -110,15 +124,19 @@ def upgrade() -> None:
         sa.Column("last_seen_at", TZ, nullable=False),
         sa.Column("completed_at", TZ, nullable=True),
         sa.Column("completion_code", sa.String(64), nullable=True),
-        sa.ForeignKeyConstraint(["study_id"], ["studies.id"], ondelete="CASCADE",
-                                name="fk_participant_sessions_study_id_studies"),
+        sa.ForeignKeyConstraint(
+            ["study_id"],
+            ["studies.id"],
+            ondelete="CASCADE",
+            name="fk_participant_sessions_study_id_studies",
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_participant_sessions"),
         sa.UniqueConstraint("token", name="uq_participant_sessions_token"),
         sa.UniqueConstraint("study_id", "ordinal", name="uq_participant_sessions_ordinal"),
-        sa.UniqueConstraint("study_id", "external_id",
-                            name="uq_participant_sessions_external_id"),
-        sa.CheckConstraint("status IN ('active', 'completed')",
-                           name="ck_participant_sessions_status"),
+        sa.UniqueConstraint("study_id", "external_id", name="uq_participant_sessions_external_id"),
+        sa.CheckConstraint(
+            "status IN ('active', 'completed')", name="ck_participant_sessions_status"
+        ),
     )
     op.create_index("ix_participant_sessions_study_id", "participant_sessions", ["study_id"])
 
@@ -139,9 +157,12 @@ def upgrade() -> None:
         sa.Column("drift_max_ms", sa.Float(), nullable=True),
         sa.Column("diagnostics", sa.JSON(), nullable=True),
         sa.Column("created_at", TZ, nullable=False),
-        sa.ForeignKeyConstraint(["session_id"], ["participant_sessions.id"],
-                                ondelete="CASCADE",
-                                name="fk_ballots_session_id_participant_sessions"),
+        sa.ForeignKeyConstraint(
+            ["session_id"],
+            ["participant_sessions.id"],
+            ondelete="CASCADE",
+            name="fk_ballots_session_id_participant_sessions",
+        ),
         sa.PrimaryKeyConstraint("id", name="pk_ballots"),
         # the idempotency key: one ballot per (session, trial), enforced by the database
         sa.UniqueConstraint("session_id", "trial_index", name="uq_ballots_session_id"),

@@ -27,8 +27,9 @@ from backend.media import MediaStore, register
 from backend.settings import Settings
 from migrations import runner as migrations
 
-PG_SERVER_URL = os.environ.get("VISPRO_TEST_PG_URL",
-                               "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+PG_SERVER_URL = os.environ.get(
+    "VISPRO_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+)
 CONDITIONS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
 PASSWORD = "correct horse battery"
 
@@ -69,8 +70,12 @@ def database_url(request, tmp_path_factory) -> Iterator[str]:
 
 @pytest.fixture
 def settings(database_url, tmp_path) -> Settings:
-    return Settings(environment="test", data_dir=tmp_path / "data", database_url=database_url,
-                    session_slot_timeout_s=3600.0)
+    return Settings(
+        environment="test",
+        data_dir=tmp_path / "data",
+        database_url=database_url,
+        session_slot_timeout_s=3600.0,
+    )
 
 
 def _empty_tables(engine) -> None:
@@ -102,8 +107,9 @@ def client(app) -> Iterator[TestClient]:
 
 def make_user(db, role: str = "experimenter", email: str | None = None):
     email = email or f"{role}-{secrets.token_hex(4)}@example.org"
-    return auth_service.create_user(session=db, email=email, password=PASSWORD, role=role,
-                                    cheap_hash=True)
+    return auth_service.create_user(
+        session=db, email=email, password=PASSWORD, role=role, cheap_hash=True
+    )
 
 
 def login(client: TestClient, user) -> str:
@@ -137,8 +143,7 @@ class DemoStimuli:
     segments: list[tuple[int, dict[str, int]]]  # (segment id, {condition: stimulus id})
 
 
-def make_stimuli(db, settings, *, n_segments: int = 2,
-                 conditions=CONDITIONS) -> DemoStimuli:
+def make_stimuli(db, settings, *, n_segments: int = 2, conditions=CONDITIONS) -> DemoStimuli:
     """Segments with one stimulus per condition, each with real (small) files in the store."""
     store = MediaStore(settings.media_dir)
 
@@ -146,15 +151,30 @@ def make_stimuli(db, settings, *, n_segments: int = 2,
         return register(db, store.put_bytes(data), content_type=content_type)
 
     video = media(b"video-" + secrets.token_bytes(8), "video/x-matroska")
-    capture = Capture(name="synthetic", status="processed", source="demo",
-                      video_media_id=video.id, width=640, height=480, n_frames=900, fps=30.0,
-                      duration_s=30.0, codec="ffv1")
+    capture = Capture(
+        name="synthetic",
+        status="processed",
+        source="demo",
+        video_media_id=video.id,
+        width=640,
+        height=480,
+        n_frames=900,
+        fps=30.0,
+        duration_s=30.0,
+        codec="ffv1",
+    )
     db.add(capture)
     db.flush()
     out = []
     for k in range(n_segments):
-        segment = Segment(capture_id=capture.id, label=f"S{k + 1}", start_s=10.0 * k,
-                          end_s=10.0 * k + 8.0, start_frame=300 * k, n_frames=240)
+        segment = Segment(
+            capture_id=capture.id,
+            label=f"S{k + 1}",
+            start_s=10.0 * k,
+            end_s=10.0 * k + 8.0,
+            start_frame=300 * k,
+            n_frames=240,
+        )
         db.add(segment)
         db.flush()
         audio = media(b"RIFF" + secrets.token_bytes(32), "audio/wav")
@@ -162,9 +182,17 @@ def make_stimuli(db, settings, *, n_segments: int = 2,
         for cond in conditions:
             fap = media(f"fap {cond} {k} {secrets.token_hex(4)}".encode(), "text/plain")
             csv = media(f"frame,{cond}\n0,{k}\n".encode() + secrets.token_bytes(4), "text/csv")
-            stim = Stimulus(segment_id=segment.id, condition=cond, variant="default",
-                            params={}, fap_media_id=fap.id, csv_media_id=csv.id,
-                            audio_media_id=audio.id, n_frames=240, fps=30.0)
+            stim = Stimulus(
+                segment_id=segment.id,
+                condition=cond,
+                variant="default",
+                params={},
+                fap_media_id=fap.id,
+                csv_media_id=csv.id,
+                audio_media_id=audio.id,
+                n_frames=240,
+                fps=30.0,
+            )
             db.add(stim)
             db.flush()
             ids[cond] = stim.id
@@ -176,8 +204,10 @@ def make_stimuli(db, settings, *, n_segments: int = 2,
 def study_body(stimuli: DemoStimuli, **overrides) -> dict:
     body = {
         "title": "Experiment 1",
-        "blocks": [{"label": f"S{k + 1}", "segment_id": seg, "stimuli": dict(ids)}
-                   for k, (seg, ids) in enumerate(stimuli.segments)],
+        "blocks": [
+            {"label": f"S{k + 1}", "segment_id": seg, "stimuli": dict(ids)}
+            for k, (seg, ids) in enumerate(stimuli.segments)
+        ],
         "practice_trials": 2,
         "attention_checks": 1,
         "completion_code": "THANKS-42",

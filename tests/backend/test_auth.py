@@ -30,8 +30,7 @@ def _fill(path: str) -> str:
 
 def test_login_sets_httponly_lax_cookie_and_me_works(client, db):
     user = make_user(db)
-    resp = client.post("/api/auth/login", json={"email": user.email.upper(),
-                                                 "password": PASSWORD})
+    resp = client.post("/api/auth/login", json={"email": user.email.upper(), "password": PASSWORD})
     assert resp.status_code == 200
     cookies = resp.headers.get_list("set-cookie")
     session_cookie = next(c for c in cookies if c.startswith("vispro_session="))
@@ -102,9 +101,14 @@ def test_every_non_public_route_needs_a_login(client, app):
     assert checked >= 20
 
 
-@pytest.mark.parametrize("method,path", [
-    ("GET", "/api/users"), ("POST", "/api/users"), ("PATCH", "/api/users/1"),
-])
+@pytest.mark.parametrize(
+    "method,path",
+    [
+        ("GET", "/api/users"),
+        ("POST", "/api/users"),
+        ("PATCH", "/api/users/1"),
+    ],
+)
 def test_admin_routes_refuse_experimenters(exp_client, method, path):
     resp = exp_client.request(method, path, json={"email": "a@b.c", "password": "x" * 12})
     assert resp.status_code == 403 and "admin role" in resp.json()["detail"]
@@ -112,8 +116,10 @@ def test_admin_routes_refuse_experimenters(exp_client, method, path):
 
 def test_admin_manages_users(client, admin):
     login(client, admin)
-    resp = client.post("/api/users", json={"email": "new@lab.org", "password": "long enough pw",
-                                           "role": "experimenter"})
+    resp = client.post(
+        "/api/users",
+        json={"email": "new@lab.org", "password": "long enough pw", "role": "experimenter"},
+    )
     assert resp.status_code == 201 and resp.json()["role"] == "experimenter"
     dup = client.post("/api/users", json={"email": "NEW@lab.org", "password": "long enough pw"})
     assert dup.status_code == 409

@@ -16,12 +16,36 @@ def test_migrate_and_createuser(tmp_path, monkeypatch, capsys):
     assert main(["migrate", "--data-dir", str(data)]) == 0
     assert (data / "vispro.db").is_file()
     monkeypatch.setattr("sys.stdin", io.StringIO("a long admin password\n"))
-    assert main(["createuser", "root@lab.org", "--role", "admin", "--password-stdin",
-                 "--data-dir", str(data)]) == 0
+    assert (
+        main(
+            [
+                "createuser",
+                "root@lab.org",
+                "--role",
+                "admin",
+                "--password-stdin",
+                "--data-dir",
+                str(data),
+            ]
+        )
+        == 0
+    )
     assert "created admin root@lab.org" in capsys.readouterr().out
     monkeypatch.setattr("sys.stdin", io.StringIO("short\n"))
-    assert main(["createuser", "b@lab.org", "--role", "experimenter", "--password-stdin",
-                 "--data-dir", str(data)]) == 2
+    assert (
+        main(
+            [
+                "createuser",
+                "b@lab.org",
+                "--role",
+                "experimenter",
+                "--password-stdin",
+                "--data-dir",
+                str(data),
+            ]
+        )
+        == 2
+    )
     assert "at least 10 characters" in capsys.readouterr().err
 
 

@@ -13,12 +13,21 @@ CONDS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
 
 def design(n_blocks=2, practice=2, attention=1):
     blocks = tuple(
-        ordering.BlockDesign(position=b, block_id=100 + b, label=f"S{b + 1}",
-                             stimuli={c: 10 * b + k for k, c in enumerate(CONDS)})
-        for b in range(n_blocks))
-    return ordering.Design(blocks=blocks, pairs=tuple(ordering.all_ordered_pairs(CONDS)),
-                           practice_trials=practice, attention_checks=attention,
-                           attention_condition="GROUND_TRUTH")
+        ordering.BlockDesign(
+            position=b,
+            block_id=100 + b,
+            label=f"S{b + 1}",
+            stimuli={c: 10 * b + k for k, c in enumerate(CONDS)},
+        )
+        for b in range(n_blocks)
+    )
+    return ordering.Design(
+        blocks=blocks,
+        pairs=tuple(ordering.all_ordered_pairs(CONDS)),
+        practice_trials=practice,
+        attention_checks=attention,
+        attention_condition="GROUND_TRUTH",
+    )
 
 
 def test_all_ordered_pairs_are_the_16_of_table_3():
@@ -32,8 +41,9 @@ def test_same_seed_same_order_other_seed_other_order():
     d = design()
     a = ordering.build_trials(d, seed=1234, group=0)
     assert a == ordering.build_trials(d, seed=1234, group=0)
-    assert [t.to_json() for t in a] != [t.to_json() for t in
-                                        ordering.build_trials(d, seed=1235, group=0)]
+    assert [t.to_json() for t in a] != [
+        t.to_json() for t in ordering.build_trials(d, seed=1235, group=0)
+    ]
     assert [ordering.Trial.from_json(t.to_json()) for t in a] == a
 
 

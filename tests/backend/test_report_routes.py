@@ -15,8 +15,10 @@ def _run_participant(client, study, n, *, choose, fail_check=False):
             choice = ("left" if moving == "right" else "right") if fail_check else moving
         else:
             choice = choose(i)
-        resp = client.post(f"/api/sessions/{token}/ballots", json={
-            "trial_index": i, "choice": choice, "response_ms": 1500, "plays": 1})
+        resp = client.post(
+            f"/api/sessions/{token}/ballots",
+            json={"trial_index": i, "choice": choice, "response_ms": 1500, "plays": 1},
+        )
         assert resp.status_code == 201
     assert client.post(f"/api/sessions/{token}/complete").status_code == 200
 

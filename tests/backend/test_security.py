@@ -38,8 +38,10 @@ def test_a_successful_login_resets_the_failure_count(client, db):
     # four more failures do not lock: the count started again
     for _ in range(auth_service.MAX_FAILED_LOGINS - 1):
         client.post("/api/auth/login", json={"email": user.email, "password": "wrong!"})
-    assert client.post("/api/auth/login",
-                       json={"email": user.email, "password": PASSWORD}).status_code == 200
+    assert (
+        client.post("/api/auth/login", json={"email": user.email, "password": PASSWORD}).status_code
+        == 200
+    )
 
 
 def test_login_attempts_per_client_are_rate_limited(client, monkeypatch):
@@ -47,12 +49,13 @@ def test_login_attempts_per_client_are_rate_limited(client, monkeypatch):
     rule = Rule(LOGIN.name, limit=6, window_s=3600)
     monkeypatch.setattr("backend.auth.router.LOGIN", rule)
     codes = [
-        client.post("/api/auth/login",
-                    json={"email": f"nobody{i}@example.org", "password": "x" * 12}).status_code
+        client.post(
+            "/api/auth/login", json={"email": f"nobody{i}@example.org", "password": "x" * 12}
+        ).status_code
         for i in range(rule.limit + 2)
     ]
     assert codes[: rule.limit] == [401] * rule.limit
-    assert codes[rule.limit:] == [429, 429]
+    assert codes[rule.limit :] == [429, 429]
 
 
 def test_limiter_counts_per_key_and_says_when_to_retry():

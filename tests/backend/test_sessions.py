@@ -16,8 +16,14 @@ def start(client, study, **body):
 
 
 def ballot(index, choice="left", **extra):
-    return {"trial_index": index, "choice": choice, "response_ms": 2500, "plays": 1,
-            "drift": {"mean_ms": 3.5, "max_ms": 12.0, "samples": 240}, **extra}
+    return {
+        "trial_index": index,
+        "choice": choice,
+        "response_ms": 2500,
+        "plays": 1,
+        "drift": {"mean_ms": 3.5, "max_ms": 12.0, "samples": 240},
+        **extra,
+    }
 
 
 def test_start_session_and_first_trial(client, open_study):
@@ -25,7 +31,11 @@ def test_start_session_and_first_trial(client, open_study):
     assert resp.status_code == 201
     s = resp.json()
     assert (s["trial_count"], s["answered"], s["next_trial_index"], s["done"]) == (
-        TRIALS, 0, 0, False)
+        TRIALS,
+        0,
+        0,
+        False,
+    )
     assert len(s["token"]) >= 40
 
     got = client.get(f"/api/sessions/{s['token']}").json()
@@ -55,7 +65,11 @@ def test_ballots_are_idempotent_and_conflicts_refused(client, open_study, db):
     assert db.scalar(select(func.count()).select_from(Ballot)) == 1
     stored = db.scalar(select(Ballot))
     assert (stored.choice, stored.response_ms, stored.plays, stored.drift_max_ms) == (
-        "left", 2500, 1, 12.0)
+        "left",
+        2500,
+        1,
+        12.0,
+    )
     assert client.get(f"/api/sessions/{token}").json()["next_trial_index"] == 1
 
 
@@ -103,13 +117,16 @@ def test_completion_needs_every_trial(client, open_study):
     early = client.post(f"/api/sessions/{token}/complete")
     assert early.status_code == 409 and f"{TRIALS} of {TRIALS} trials" in early.json()["detail"]
     for i in range(TRIALS):
-        assert client.post(f"/api/sessions/{token}/ballots",
-                           json=ballot(i, "left" if i % 3 else "right")).status_code == 201
+        assert (
+            client.post(
+                f"/api/sessions/{token}/ballots", json=ballot(i, "left" if i % 3 else "right")
+            ).status_code
+            == 201
+        )
     done = client.post(f"/api/sessions/{token}/complete")
     assert done.status_code == 200
     assert done.json() == {"completion_code": "THANKS-42", "redirect_url": None}
-    assert client.post(f"/api/sessions/{token}/complete").json()["completion_code"] == \
-        "THANKS-42"
+    assert client.post(f"/api/sessions/{token}/complete").json()["completion_code"] == "THANKS-42"
     state = client.get(f"/api/sessions/{token}").json()
     assert (state["done"], state["completed"], state["next_trial_index"]) == (True, True, None)
 
@@ -148,8 +165,9 @@ def test_racing_duplicate_ballots_store_one_row(client, open_study, db):
 
 
 def test_participant_target_and_slot_release(exp_client, stimuli, app, body_for):
-    study = exp_client.post("/api/studies", json=body_for(
-        stimuli, participant_target=1, slug="one-seat")).json()
+    study = exp_client.post(
+        "/api/studies", json=body_for(stimuli, participant_target=1, slug="one-seat")
+    ).json()
     exp_client.post(f"/api/studies/{study['id']}/publish")
     assert start(exp_client, study).status_code == 201
     full = start(exp_client, study)
