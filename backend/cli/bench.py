@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import sys
 from pathlib import Path
 
 from worker.errors import VisproError
@@ -38,7 +39,11 @@ def run(args: argparse.Namespace) -> int:
     path = BENCHMARK_DIR / BENCHMARKS[args.name]
     if not path.exists():
         raise VisproError(f"benchmark script {path} is missing from this checkout")
+    # Benchmarks may import each other as ``benchmarks.x``: the repository root goes on the path.
+    if str(BENCHMARK_DIR.parent) not in sys.path:
+        sys.path.insert(0, str(BENCHMARK_DIR.parent))
     spec = importlib.util.spec_from_file_location(f"vispro_bench_{args.name}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while the class is built
     spec.loader.exec_module(module)
     return int(module.main(args.args) or 0)

@@ -206,8 +206,9 @@ def detect_thesis(
 # fast method
 # --------------------------------------------------------------------------------------------
 
-WINDOW_HALF_PX = 8  # search window 17x17: a marker moves < 3 px from its constant-velocity
-# prediction at 30 fps, and the window must still hold a 10 px marker with its skirt
+WINDOW_HALF_PX = 8  # search window 17x17: holds a 10 px marker with its skirt a few px off
+# its prediction; a blob found farther off is refined again in a window centred on it (the
+# tracker's job), and a lost one is searched for in a larger crop
 NOISE_CUT_SD = 2.0  # weights start 2 noise s.d. above the background: the noise of the
 # ~100 mask pixels would otherwise pull the centroid towards the mask centre
 

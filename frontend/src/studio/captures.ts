@@ -218,7 +218,7 @@ async function markerView(ctx: StudioCtx, c: Capture): Promise<void> {
     const points = tracks ? markersAt(tracks, n) : [];
     drawMarkers(g, points, { width: c.width, height: c.height });
     const seen = points.filter((p) => p.seen).length;
-    info.textContent = `Frame ${n} of ${c.n_frames - 1} (${fmt(n / c.fps, 2)} s): ${tracks ? `${points.length} markers, ${seen} seen, ${points.length - seen} interpolated` : "no tracks"}${img ? "" : "; the video frame could not be loaded"}`;
+    info.textContent = `Frame ${n} of ${c.n_frames - 1} (${(n / c.fps).toFixed(2)} s): ${tracks ? `${points.length} markers, ${seen} seen, ${points.length - seen} interpolated` : "no tracks"}${img ? "" : "; the video frame could not be loaded"}`;
     canvas.dataset.frame = String(n);
     canvas.dataset.markers = String(points.length);
     canvas.dataset.image = img ? "loaded" : "missing";

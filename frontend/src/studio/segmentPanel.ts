@@ -154,7 +154,6 @@ export async function segmentPanel(ctx: StudioCtx, box: HTMLElement, segmentId: 
         </div>
         <p class="small">Variant: <strong id="gen-variant">plain</strong>. Generating the same variant again replaces it in place.</p>
         <p><button class="btn btn-primary" type="submit" id="gen-submit">Generate stimuli</button></p>
-        <div id="gen-job" aria-live="polite"></div>
       </form>
       <form id="fap-form" aria-labelledby="fap-h" novalidate>
         <h4 id="fap-h" style="margin:4px 0">Upload a FAP file as an extra condition</h4>
@@ -166,6 +165,7 @@ export async function segmentPanel(ctx: StudioCtx, box: HTMLElement, segmentId: 
         <ul id="fap-list" class="small">${seg.fap_uploads.map((u) => `<li>${escapeHtml(u.name)}: ${escapeHtml(u.filename)}, ${u.n_frames} frames</li>`).join("")}</ul>
       </form>
     </div>
+    <div id="gen-job" aria-live="polite"></div>
     <h4 style="margin:14px 0 4px">Stimuli of this segment</h4>
     <div id="seg-stimuli">${metricsTableHtml(seg.stimuli)}</div>
     <div id="seg-files" class="small">${seg.stimuli.length ? filesHtml(seg.stimuli) : ""}</div>
@@ -191,7 +191,7 @@ export async function segmentPanel(ctx: StudioCtx, box: HTMLElement, segmentId: 
         const fresh = await getJson<SegmentDetail>(`/api/segments/${segmentId}`);
         const made = new Set(Object.values(last.result?.stimuli ?? {}));
         const mine = fresh.stimuli.filter((s) => made.has(s.id));
-        jobBox.innerHTML = `${jobHtml(last)}${banner("ok", `Made ${mine.length} stimuli (variant ${last.result?.variant ?? "?"}).`)}${metricsTableHtml(mine, "gen-metrics")}`;
+        jobBox.innerHTML = `${jobHtml(last)}${banner("ok", `Made ${mine.length} ${mine.length === 1 ? "stimulus" : "stimuli"} (variant ${last.result?.variant ?? "?"}): ${metricsRows(mine).map((m) => m.condition).join(", ")}.`)}${metricsTableHtml(mine, "gen-metrics")}`;
         box.querySelector("#seg-stimuli")!.innerHTML = metricsTableHtml(fresh.stimuli);
         box.querySelector("#seg-files")!.innerHTML = filesHtml(fresh.stimuli);
         previewUi(ctx, box.querySelector<HTMLElement>("#stimuli")!, fresh.stimuli);

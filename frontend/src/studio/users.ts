@@ -27,7 +27,8 @@ export async function usersPage(ctx: StudioCtx): Promise<void> {
       <label for="nu-email">Email</label><input id="nu-email" type="email" autocomplete="off" required maxlength="320" />
       <label for="nu-password">Initial password (at least 10 characters)</label><input id="nu-password" type="password" autocomplete="new-password" required minlength="10" />
       <label for="nu-role">Role</label>
-      <select id="nu-role"><option value="experimenter" selected>experimenter: their studies, segments, stimuli and reports</option><option value="admin">admin: also users and captures</option></select>
+      <select id="nu-role" aria-describedby="nu-role-help"><option value="experimenter" selected>experimenter</option><option value="admin">admin</option></select>
+      <p class="small muted" id="nu-role-help">Experimenters run their own studies and cut segments, make stimuli and upload FAP conditions on processed captures; admins also manage users and upload or delete captures.</p>
       <div id="nu-msg" aria-live="polite"></div>
       <p><button class="btn btn-primary" type="submit">Add user</button></p>
     </form>`;
