@@ -18,6 +18,7 @@ from backend.captures.router import router as captures_router
 from backend.db import make_engine, make_sessionmaker
 from backend.errors import install_error_handlers
 from backend.jobs.router import router as jobs_router
+from backend.media import MediaStore
 from backend.ratelimit import RateLimiter
 from backend.reports_api import router as reports_router
 from backend.sessions.router import router as sessions_router
@@ -47,32 +48,48 @@ SPA_PREFIXES = ("study/", "s/", "studio")
 def create_app(settings: Settings | None = None, *, frontend_dist: Path | None = None) -> FastAPI:
     settings = settings or get_settings()
     settings.ensure_dirs()
-    app = FastAPI(title="vispro", version="0.1.0", openapi_url="/api/openapi.json",
-                  docs_url=None, redoc_url=None,
-                  description="Visual prosody studies: captures, stimuli, pairwise studies, "
-                  "the participant protocol and reports.")
+    # Uploads cut off by a killed API process leave their temporary files behind: sweep them.
+    MediaStore(settings.media_dir).remove_orphaned_temp()
+    app = FastAPI(
+        title="vispro",
+        version="0.1.0",
+        openapi_url="/api/openapi.json",
+        docs_url=None,
+        redoc_url=None,
+        description="Visual prosody studies: captures, stimuli, pairwise studies, "
+        "the participant protocol and reports.",
+    )
     app.state.settings = settings
     app.state.engine = make_engine(settings.resolved_database_url, **_pool_options(settings))
     app.state.sessionmaker = make_sessionmaker(app.state.engine)
-    app.state.rate_limiter = RateLimiter(settings.redis_url,
-                                         enabled=settings.rate_limits_enabled)
+    app.state.rate_limiter = RateLimiter(settings.redis_url, enabled=settings.rate_limits_enabled)
     install_error_handlers(app)
 
     app.add_middleware(SecurityHeaders)
 
-    for router in (auth_router, captures_router, jobs_router, studies_router, sessions_router,
-                   reports_router):
+    for router in (
+        auth_router,
+        captures_router,
+        jobs_router,
+        studies_router,
+        sessions_router,
+        reports_router,
+    ):
         app.include_router(router)
 
     @app.get("/api/health", tags=["meta"])
     def health() -> dict:
         return {"status": "ok"}
 
-    @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
-                   include_in_schema=False)
+    @app.api_route(
+        "/api/{rest:path}",
+        methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+        include_in_schema=False,
+    )
     def api_not_found(rest: str) -> JSONResponse:
-        return JSONResponse(status_code=404, content={"detail": f"no API route /api/{rest}",
-                                                      "code": "not_found"})
+        return JSONResponse(
+            status_code=404, content={"detail": f"no API route /api/{rest}", "code": "not_found"}
+        )
 
     _mount_frontend(app, frontend_dist or FRONTEND_DIST)
     return app
@@ -95,8 +112,12 @@ POOL_RECYCLE_S = 900  # idle connections dropped by a firewall or proxy are rene
 def _pool_options(settings: Settings) -> dict:
     if settings.resolved_database_url.startswith("sqlite"):
         return {}
-    return {"pool_size": THREADPOOL_THREADS, "max_overflow": POOL_OVERFLOW,
-            "pool_pre_ping": False, "pool_recycle": POOL_RECYCLE_S}
+    return {
+        "pool_size": THREADPOOL_THREADS,
+        "max_overflow": POOL_OVERFLOW,
+        "pool_pre_ping": False,
+        "pool_recycle": POOL_RECYCLE_S,
+    }
 
 
 class SecurityHeaders:
@@ -140,7 +161,13 @@ def _mount_frontend(app: FastAPI, dist: Path) -> None:
             if path == "" or path.startswith(SPA_PREFIXES):
                 return FileResponse(index, headers={"Cache-Control": "no-cache"})
         elif path == "":
-            return JSONResponse({"detail": "vispro API; the frontend is not built "
-                                 "(cd frontend && npm run build)", "api": "/api/openapi.json"})
-        return JSONResponse(status_code=404, content={"detail": f"no page /{path}",
-                                                      "code": "not_found"})
+            return JSONResponse(
+                {
+                    "detail": "vispro API; the frontend is not built "
+                    "(cd frontend && npm run build)",
+                    "api": "/api/openapi.json",
+                }
+            )
+        return JSONResponse(
+            status_code=404, content={"detail": f"no page /{path}", "code": "not_found"}
+        )

@@ -3,7 +3,10 @@
 Services raise these (never ``HTTPException``) so that they stay usable from the CLI and
 from jobs; :func:`install_error_handlers` turns them into ``{"detail": message, "code": code}``
 responses with the status of the exception's class. :class:`~worker.errors.VisproError`
-(bad input found by the pipeline) becomes a 422 with its message.
+(bad input found by the pipeline) becomes a 422 with its message. Infrastructure failures
+are answered too, never as a bare 500: the database unreachable -> 503
+``database_unavailable`` (``Retry-After``), a value it cannot store -> 422, the media store
+full -> 507 ``storage_full``, read-only -> 503 ``storage_read_only``.
 """
 
 from __future__ import annotations
@@ -129,7 +132,8 @@ def install_error_handlers(app: FastAPI) -> None:
         return _response(422, "invalid", str(exc))
 
     # The database went away (restart, failover, network): a clear 503 at once, never a 500
-    # or a hang; the pool's pre-ping reconnects on the next request once it is back.
+    # or a hang; SQLAlchemy then renews the pool, so the next request (the client's retry)
+    # gets a fresh connection once the database is back (backend/app.py, no pre-ping).
     for db_error in (
         sa_exc.OperationalError,
         sa_exc.InterfaceError,
@@ -178,7 +182,8 @@ async def _data_error(request: Request, exc: sa_exc.DataError) -> JSONResponse:
                 {
                     "loc": ["body"],
                     "type": "value_error",
-                    "msg": f"a value in this request cannot be stored ({reason}); nothing was changed",
+                    "msg": f"a value in this request cannot be stored ({reason}); "
+                    "nothing was changed",
                 }
             ]
         },

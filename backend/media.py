@@ -16,6 +16,8 @@ import logging
 import os
 import secrets
 import shutil
+import socket
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
@@ -89,7 +91,9 @@ class MediaWriter:
         self.head = b""  # the first bytes, for sniffing the type
         # One directory per writer, the file keeping the client's name: probe and reader
         # messages then name "capture.mkv", not a random temporary name.
-        self._tmp_dir = store.tmp_dir / secrets.token_hex(8)
+        # Named by host and process so that a restart can tell its dead writers' leftovers
+        # from live uploads of other processes (MediaStore.remove_orphaned_temp).
+        self._tmp_dir = store.tmp_dir / f"{_HOST}-{os.getpid()}-{secrets.token_hex(8)}"
         self._tmp_dir.mkdir(parents=True)
         self.tmp_path = self._tmp_dir / safe_filename(name)
         self._fh: BinaryIO | None = open(self.tmp_path, "xb")  # noqa: SIM115 (closed in commit/abort)
@@ -176,6 +180,19 @@ class MediaWriter:
             self._remove_tmp_dir()
 
 
+_HOST = socket.gethostname()
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def safe_filename(name: str | None, *, default: str = "upload") -> str:
     """A client's file name reduced to a harmless base name (no path, no control chars)."""
     base = Path(str(name or "").replace("\\", "/")).name
@@ -228,6 +245,33 @@ class MediaStore:
 
     def remove(self, sha256: str) -> None:
         self.path_for(sha256).unlink(missing_ok=True)
+
+    def remove_orphaned_temp(self, *, max_age_s: float = 24 * 3600.0) -> int:
+        """Remove temporary upload directories whose writer is gone; return how many.
+
+        A writer's directory is ``HOST-PID-RANDOM``: on this host, one whose process no longer
+        exists was left by a process that was killed mid-write (SIGKILL, power loss). Other
+        hosts' directories (a shared media volume) are removed only when older than
+        ``max_age_s``, since their process cannot be checked from here.
+        """
+        if not self.tmp_dir.exists():
+            return 0
+        removed = 0
+        now = time.time()
+        for entry in self.tmp_dir.iterdir():
+            host, _, rest = entry.name.rpartition("-")[0].rpartition("-")
+            pid = int(rest) if rest.isdigit() else None
+            if host == _HOST and pid is not None:
+                orphaned = not _process_alive(pid)
+            else:
+                try:
+                    orphaned = now - entry.stat().st_mtime > max_age_s
+                except FileNotFoundError:
+                    continue
+            if orphaned:
+                shutil.rmtree(entry, ignore_errors=True)
+                removed += 1
+        return removed
 
     def leftover_temp_files(self) -> list[Path]:
         """Temporary files still present (tests assert there are none after a failure)."""

@@ -55,22 +55,30 @@ class CaptureChurn(threading.Thread):
         self.stop_event = threading.Event()
         self.done_jobs: set[int] = set()
         self.failed_jobs: set[int] = set()
+        self.baseline: set[int] = set()
+
+    def _poll(self, cid: int) -> list[dict]:
+        jobs = self.client.get(f"/api/captures/{cid}/jobs").json()
+        for job in jobs:
+            if job["status"] == "done":
+                self.done_jobs.add(job["id"])
+            elif job["status"] == "failed":
+                self.failed_jobs.add(job["id"])
+        return jobs
 
     def run(self) -> None:
+        for cid in self.capture_ids:  # what earlier phases did is not this phase's
+            self._poll(cid)
+        self.baseline = set(self.done_jobs)
         while not self.stop_event.is_set():
             for cid in self.capture_ids:
-                jobs = self.client.get(f"/api/captures/{cid}/jobs").json()
-                for job in jobs:
-                    (
-                        self.done_jobs
-                        if job["status"] == "done"
-                        else self.failed_jobs
-                        if job["status"] == "failed"
-                        else set()
-                    ).add(job["id"])
-                if all(j["status"] in ("done", "failed") for j in jobs):
+                if all(j["status"] in ("done", "failed") for j in self._poll(cid)):
                     self.client.post(f"/api/captures/{cid}/process")
             self.stop_event.wait(0.5)
+
+    @property
+    def done_this_phase(self) -> int:
+        return len(self.done_jobs - self.baseline)
 
     def stop(self) -> None:
         self.stop_event.set()
@@ -157,7 +165,7 @@ def _phase(
         "doubled": len(check["doubled"]),
         "wrong_choice": len(check["wrong_choice"]),
     }
-    summary["capture_jobs_done_during_phase"] = len(churn.done_jobs)
+    summary["capture_jobs_done_during_phase"] = churn.done_this_phase
     summary["capture_jobs_failed"] = len(churn.failed_jobs)
     summary["phase_wall_s"] = round(time.perf_counter() - t0, 1)
     ballot = summary["endpoints"].get("POST ballot", {})

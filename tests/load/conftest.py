@@ -9,6 +9,7 @@ stopped and the database dropped at the end of the test.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import uuid
@@ -42,6 +43,8 @@ SYNTH_SECONDS = 6.0  # > the 2 s neutral pose; processed in about a second
 def private_pg() -> Iterator[PrivatePostgres]:
     if not Path("/usr/lib/postgresql/15/bin/initdb").exists():
         pytest.skip("PostgreSQL 15 binaries are not installed")
+    if os.geteuid() != 0:
+        pytest.skip("the private PostgreSQL cluster is started as the postgres user: run as root")
     pg = PrivatePostgres().start()
     yield pg
     pg.destroy()
@@ -175,10 +178,10 @@ def synthetic_captures(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def long_capture(tmp_path_factory):
-    """A 15 s capture: its processing takes long enough to be killed in the middle."""
+    """A 40 s capture: its processing (~1,200 frames) lasts long enough to be killed mid-job."""
     from worker.synth import render_capture
 
-    return render_capture(tmp_path_factory.mktemp("long") / "c", seconds=15.0, seed=7, noise=False)
+    return render_capture(tmp_path_factory.mktemp("long") / "c", seconds=40.0, seed=7, noise=False)
 
 
 def capture_files(synth) -> dict:

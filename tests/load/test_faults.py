@@ -21,7 +21,6 @@ import time
 import uuid
 
 import httpx
-import pytest
 from sqlalchemy import create_engine, func, select
 
 from backend.captures.models import Capture, CaptureArtifact
@@ -273,11 +272,9 @@ def test_api_killed_mid_upload_leaves_no_row_or_file_and_the_retry_succeeds(
     after = _published_files(dep.media_dir)
     assert len(after) == len(before) + 2  # the video and the audio, once each
     assert all(name == sha for name, sha in after.items())
+    # the restarted API removed the killed upload's temporary file (its writer is dead)
     leftovers = [p for p in MediaStore(dep.media_dir).leftover_temp_files() if p.is_file()]
-    if leftovers:
-        # Known gap (backend/media.py, reported): the killed request's temporary file stays
-        # in media/.tmp/ (never where a reader looks) and nothing removes stale ones.
-        pytest.xfail(f"the killed upload's temporary file remains: {leftovers[0].name}")
+    assert leftovers == []
 
 
 # --------------------------------------------------------------------------- media store
