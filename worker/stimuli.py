@@ -34,6 +34,7 @@ from worker.errors import VisproError
 from worker.fap.formats import write_fap, write_fap_csv
 from worker.fap.stream import FapStream
 from worker.fileio import write_text_atomic
+from worker.jsonable import jsonable
 from worker.metrics import condition_metrics, format_table, spectral_centroid_hz
 from worker.prosody.conditions import (
     CONDITIONS,
@@ -340,21 +341,6 @@ def _audio_clip(audio: np.ndarray, sr: int, *, start: int, stop: int, fps: float
     return clip
 
 
-def _jsonable(obj):
-    """Plain JSON types; non-finite floats become None."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | np.ndarray):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
-
-
 def write_stimuli(stimulus_set: StimulusSet, out_dir: str | os.PathLike[str]) -> Path:
     """Write NAME.fap and NAME.csv per condition, audio.wav and metrics.json into ``out_dir``.
 
@@ -383,7 +369,7 @@ def write_stimuli(stimulus_set: StimulusSet, out_dir: str | os.PathLike[str]) ->
             write_fap(tmp / f"{name}.fap", stim.faps)
             write_fap_csv(tmp / f"{name}.csv", stim.faps)
         write_wav(tmp / AUDIO_FILE, stimulus_set.audio, stimulus_set.sr)
-        text = json.dumps(_jsonable(stimulus_set.metrics()), indent=2, allow_nan=False)
+        text = json.dumps(jsonable(stimulus_set.metrics()), indent=2, allow_nan=False)
         write_text_atomic(tmp / METRICS_FILE, text + "\n")
         if target.exists():
             old = target.with_name(f".{target.name}.old-{os.getpid()}")

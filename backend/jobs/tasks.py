@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import tempfile
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from backend.captures.models import (
 from backend.jobs.registry import job_kind
 from backend.media import MediaStore, delete_unreferenced, register
 from worker.errors import VisproError
+from worker.jsonable import jsonable
 
 PROCESS_CAPTURE = "process_capture"
 STIMULI = "stimuli"
@@ -44,25 +44,6 @@ ARTIFACT_FILES = {  # artifact kind -> (file name in the job's scratch dir, cont
     "features_npz": ("features.npz", "application/octet-stream"),
     "audio_wav": ("audio.wav", "audio/wav"),
 }
-
-
-def jsonable(obj):
-    """Plain JSON types from dataclasses, numpy scalars/arrays; non-finite floats -> None."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return jsonable(dataclasses.asdict(obj))
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | np.ndarray):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 # -- speech features as one artifact -------------------------------------------------------
