@@ -4,12 +4,19 @@ participants speaking the participant protocol; every acknowledged ballot stored
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import time
 
 from benchmarks.load_participants import run_load
 from benchmarks.load_study import check_exactly_once, stored_ballots
 
 from .conftest import capture_files
+
+
+def _in_thread(coro):
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(asyncio.run, coro).result()
+
 
 PARTICIPANTS = 50
 
@@ -27,7 +34,9 @@ def test_fifty_participants_every_acknowledged_ballot_stored_exactly_once(
         )
         assert r.status_code == 201, r.text
         job_id = r.json()["jobs"][0]["id"]
-        result = asyncio.run(
+        # In a thread of its own: an earlier browser test may leave an event loop running on
+        # this one, and asyncio.run() refuses to nest.
+        result = _in_thread(
             run_load(
                 dep.base_url,
                 dep.study.slug,

@@ -174,7 +174,6 @@ def test_sigkilled_worker_job_completes_once_after_the_sweep(
     settings = make_settings(tmp_path, database_url, redis=queue_kind == "redis")
     if queue_kind == "redis":
         flush_redis_db()
-    queue = get_queue(settings)
     hold = tmp_path / "hold"
     hold.touch()
     worker_a = spawn_worker(settings).wait_ready()
@@ -199,7 +198,8 @@ def test_sigkilled_worker_job_completes_once_after_the_sweep(
     first = wait_for(running_with_progress, timeout_s=1, what="worker A still mid-job")
     assert first.progress_total == 20 and first.attempts == 1 and first.progress < 20
     worker_a.kill()  # SIGKILL to A's whole process group, mid-job
-    assert queue.pending() == 0  # Huey lost the task with the consumer
+    # Huey lost the task with the consumer (SqliteHuey deletes it on dequeue); on a loaded
+    # machine B's sweep may already have re-sent it, so the queue is not asserted empty here.
     assert _job(session_factory, job_id).status == RUNNING  # the table still says running
     hold.unlink()
 
