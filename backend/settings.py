@@ -37,6 +37,9 @@ class Settings(BaseSettings):
     job_heartbeat_s: float = 5.0
     job_stale_after_s: float = 30.0  # a heartbeat older than this means the worker died
     job_max_attempts: int = 3
+    # `vispro worker` lowers its CPU priority by this much (0-19): on a shared host the
+    # participants' requests go before tracking and stimuli (docs/deploy.md)
+    worker_nice: int = Field(default=10, ge=0, le=19)
     # participant sessions
     session_slot_timeout_s: float = 2 * 3600.0  # abandoned sessions release their slot
     rate_limits_enabled: bool = True  # backend/ratelimit.py; load tests may turn them off

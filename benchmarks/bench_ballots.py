@@ -1,15 +1,28 @@
 """Ballot throughput: 200 concurrent simulated participants against a real uvicorn server.
 
-Measures ballot submissions per second and p50/p99 latency on loopback with PostgreSQL,
-beside a bare endpoint that does one insert with the same stack (FastAPI, the app's
-session dependency, SQLAlchemy, psycopg, one commit); the ratio of the two is the protocol's
-overhead. Then checks that no ballot was lost or doubled. About 10% of ballots are sent
-twice (a client retry after a lost response), which must store nothing new.
+Measures ballot submissions per second and p50/p95/p99 latency on loopback with PostgreSQL,
+beside a bare endpoint that does one insert with the same stack (FastAPI, a sync route,
+SQLAlchemy, psycopg, one INSERT in autocommit: one round trip, the least a stored answer can
+cost); the ratio of the two is the protocol's overhead. Two regimes, each for ballots then
+bare:
+
+- closed loop: every participant posts its next answer as soon as the last one returns, so
+  the rate is the server's capacity and the latency is queueing (participants in flight
+  divided by the rate, Little's law);
+- paced: every participant waits ``--think-s`` (uniform 0.5x..1.5x) between answers, which
+  is the latency a participant sees while 200 others answer too. A thesis trial shows a
+  40 s segment, so the default 2 s is a study running 20 times faster than a real one.
+
+About 10 % of ballots are sent twice (a client retry after a lost response), which must store
+nothing new; at the end the database is checked: no ballot lost or doubled, and the
+sessions' answered counters equal the stored ballots. CPU per request is counted for the
+server process, PostgreSQL (all its processes) and the client, which on a shared machine is
+steadier than wall-clock rates.
 
     .venv/bin/python benchmarks/bench_ballots.py [--participants 200] [--trials 36]
 
 Creates a fresh database on the PostgreSQL server (``--pg-url``), drops it at the end.
-Bounded: at most ``participants x trials`` ballots and ``--timeout-s`` per phase; the
+Bounded: at most ``2 x participants x trials`` ballots and ``--timeout-s`` per phase; the
 server binds 127.0.0.1 only.
 """
 
@@ -18,6 +31,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
+import random
 import secrets
 import statistics
 import subprocess
@@ -25,15 +39,17 @@ import sys
 import tempfile
 import time
 import uuid
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from fastapi import Request
 from pydantic import BaseModel
 from sqlalchemy import Column, Integer, MetaData, String, Table, insert
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from backend.db import SessionDep  # noqa: E402
+from benchmarks.load_http import HttpPool  # noqa: E402
 
 DEFAULT_PG = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 CONDITIONS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
@@ -58,10 +74,11 @@ class BareIn(BaseModel):
     choice: str
 
 
-def bare_insert(body: BareIn, session: SessionDep) -> dict:
-    """The baseline: parse a body, one INSERT, one COMMIT, a JSON answer."""
-    session.execute(insert(BARE).values(**body.model_dump()))
-    session.commit()
+def bare_insert(body: BareIn, request: Request) -> dict:
+    """The baseline: parse a body, one INSERT (autocommit: one round trip), a JSON answer."""
+    engine = request.app.state.engine
+    with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+        conn.execute(insert(BARE).values(**body.model_dump()))
     return {"stored": True}
 
 
@@ -71,7 +88,14 @@ def build_server_app(database_url: str, data_dir: str):
     from backend.settings import Settings
 
     app = create_app(
-        Settings(environment="test", data_dir=Path(data_dir), database_url=database_url)
+        Settings(
+            environment="test",
+            data_dir=Path(data_dir),
+            database_url=database_url,
+            # every simulated participant comes from 127.0.0.1: one address would hit the
+            # per-address limit on new sessions (the limiter costs microseconds)
+            rate_limits_enabled=False,
+        )
     )
     app.add_api_route("/bench/bare", bare_insert, methods=["POST"], status_code=201)
 
@@ -184,106 +208,179 @@ def prepare(database_url: str, data_dir: Path) -> dict:
 # --------------------------------------------------------------------------- load
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _postgres_cpu_s() -> float:
+    """CPU seconds of every running PostgreSQL process on this host (the database's side)."""
+    total = 0.0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:  # the process exited
+            continue
+        if "(postgres)" in text:
+            total += _cpu_s(int(stat.parent.name))
+    return total
+
+
 def _percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     k = min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))
     return ordered[k]
 
 
-async def _run_phase(base: str, jobs, *, concurrency: int, timeout_s: float):
-    """Run ``jobs`` (one coroutine factory per participant) ``concurrency`` at a time."""
-    import httpx
+@dataclass
+class Phase:
+    """One timed run: ``participants`` clients, each sending its requests in turn."""
 
-    limits = httpx.Limits(max_connections=concurrency, max_keepalive_connections=concurrency)
-    latencies: list[float] = []
-    statuses: dict[int, int] = {}
-    async with httpx.AsyncClient(base_url=base, limits=limits, timeout=30.0) as client:
+    name: str
+    latencies: list[float] = field(default_factory=list)
+    statuses: dict[int, int] = field(default_factory=dict)
+    seconds: float = 0.0
+    cpu_s: dict[str, float] = field(default_factory=dict)
 
-        async def timed(method, url, **kw):
-            t0 = time.perf_counter()
-            resp = await client.request(method, url, **kw)
-            latencies.append(time.perf_counter() - t0)
-            statuses[resp.status_code] = statuses.get(resp.status_code, 0) + 1
-            return resp
+    def row(self) -> dict:
+        n = len(self.latencies)
+        return {
+            "name": self.name,
+            "requests": n,
+            "seconds": self.seconds,
+            "per_s": n / self.seconds,
+            "p50_ms": 1000 * statistics.median(self.latencies),
+            "p95_ms": 1000 * _percentile(self.latencies, 95),
+            "p99_ms": 1000 * _percentile(self.latencies, 99),
+            "statuses": self.statuses,
+            **{f"{k}_cpu_ms": 1000 * v / n for k, v in self.cpu_s.items()},
+        }
 
+
+async def _run_phase(phase: Phase, base: str, jobs, *, timeout_s: float, server_pid: int):
+    """Run ``jobs`` (one coroutine factory per participant) all at once.
+
+    The client is benchmarks/load_http.py (one keep-alive connection per participant, as a
+    browser has): httpx spent 7-15 ms of CPU per request here, more than the server, on the
+    same two cores. CPU is counted for the client, the server and PostgreSQL.
+    """
+    host, port = base.removeprefix("http://").split(":")
+    pool = HttpPool(host, int(port), max_connections=len(jobs), timeout_s=60.0)
+
+    async def timed(method, url, **kw):
         t0 = time.perf_counter()
+        resp = await pool.request(method, url, **kw)
+        phase.latencies.append(time.perf_counter() - t0)
+        phase.statuses[resp.status_code] = phase.statuses.get(resp.status_code, 0) + 1
+        return resp
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    s0, d0 = _cpu_s(server_pid), _postgres_cpu_s()
+    try:
         await asyncio.wait_for(asyncio.gather(*(job(timed) for job in jobs)), timeout_s)
-        elapsed = time.perf_counter() - t0
-    return latencies, statuses, elapsed
-
-
-def _summary(name: str, latencies: list[float], elapsed: float, statuses: dict) -> dict:
-    return {
-        "name": name,
-        "requests": len(latencies),
-        "seconds": elapsed,
-        "per_s": len(latencies) / elapsed,
-        "p50_ms": 1000 * statistics.median(latencies),
-        "p99_ms": 1000 * _percentile(latencies, 99),
-        "statuses": statuses,
+    finally:
+        await pool.aclose()
+    phase.seconds = time.perf_counter() - t0
+    phase.cpu_s = {
+        "client": time.process_time() - c0,
+        "server": _cpu_s(server_pid) - s0,
+        "db": _postgres_cpu_s() - d0,
     }
+    return phase
+
+
+def _pause(think_s: float, rng: random.Random) -> float:
+    """A participant's time between answers: uniform in 0.5x..1.5x the mean (0: none)."""
+    return think_s * rng.uniform(0.5, 1.5) if think_s > 0 else 0.0
+
+
+async def _start_sessions(base: str, slug: str, n: int) -> list[str]:
+    host, port = base.removeprefix("http://").split(":")
+    pool = HttpPool(host, int(port), max_connections=1)
+    tokens = []
+    try:
+        for _ in range(n):
+            r = await pool.request("POST", f"/api/studies/{slug}/sessions")
+            assert r.status_code == 201, r.text
+            tokens.append(r.json()["token"])
+    finally:
+        await pool.aclose()
+    return tokens
+
+
+def _ballot_job(token: str, k: int, trials: int, think_s: float):
+    """One participant: ``trials`` ballots, about 10 % of them sent twice (a retry after a
+    lost response), which must store nothing new."""
+    rng = random.Random(k)
+
+    async def run(timed):
+        await asyncio.sleep(_pause(think_s, rng))  # participants do not arrive in lockstep
+        for i in range(trials):
+            body = {
+                "trial_index": i,
+                "choice": "left" if (i + k) % 2 else "right",
+                "response_ms": 1800,
+                "plays": 1,
+                "drift": {"mean_ms": 2.0, "max_ms": 9.0, "samples": 240},
+            }
+            r = await timed("POST", f"/api/sessions/{token}/ballots", json=body)
+            assert r.status_code == 201, r.text
+            if (i * 7 + k) % 10 == 0:
+                r = await timed("POST", f"/api/sessions/{token}/ballots", json=body)
+                assert r.status_code == 200, r.text
+            await asyncio.sleep(_pause(think_s, rng))
+
+    return run
+
+
+def _bare_job(k: int, trials: int, think_s: float):
+    """The same pattern of requests against the bare insert."""
+    rng = random.Random(k)
+
+    async def run(timed):
+        await asyncio.sleep(_pause(think_s, rng))
+        for i in range(trials):
+            body = {"session_id": k, "trial_index": i, "choice": "left"}
+            r = await timed("POST", "/bench/bare", json=body)
+            assert r.status_code == 201, r.text
+            if (i * 7 + k) % 10 == 0:
+                await timed("POST", "/bench/bare", json=body)
+            await asyncio.sleep(_pause(think_s, rng))
+
+    return run
 
 
 async def load(
-    base: str, slug: str, *, participants: int, trials: int, timeout_s: float
-) -> tuple[list[str], dict, dict]:
-    import httpx
-
-    async with httpx.AsyncClient(base_url=base, timeout=30.0) as c:
-        tokens = []
-        for _ in range(participants):
-            r = await c.post(f"/api/studies/{slug}/sessions")
-            r.raise_for_status()
-            tokens.append(r.json()["token"])
-
-    def participant(token: str, k: int):
-        async def run(timed):
-            for i in range(trials):
-                body = {
-                    "trial_index": i,
-                    "choice": "left" if (i + k) % 2 else "right",
-                    "response_ms": 1800,
-                    "plays": 1,
-                    "drift": {"mean_ms": 2.0, "max_ms": 9.0, "samples": 240},
-                }
-                r = await timed("POST", f"/api/sessions/{token}/ballots", json=body)
-                assert r.status_code == 201, r.text
-                if (i * 7 + k) % 10 == 0:  # a retry after a "lost" response
-                    r = await timed("POST", f"/api/sessions/{token}/ballots", json=body)
-                    assert r.status_code == 200, r.text
-
-        return run
-
-    lat, st, el = await _run_phase(
-        base,
-        [participant(t, k) for k, t in enumerate(tokens)],
-        concurrency=participants,
-        timeout_s=timeout_s,
-    )
-    ballots = _summary("ballots", lat, el, st)
-
-    def bare(k: int):
-        async def run(timed):
-            for i in range(trials):
-                r = await timed(
-                    "POST",
-                    "/bench/bare",
-                    json={"session_id": k, "trial_index": i, "choice": "left"},
-                )
-                assert r.status_code == 201, r.text
-                if (i * 7 + k) % 10 == 0:
-                    await timed(
-                        "POST",
-                        "/bench/bare",
-                        json={"session_id": k, "trial_index": i, "choice": "left"},
-                    )
-
-        return run
-
-    lat, st, el = await _run_phase(
-        base, [bare(k) for k in range(participants)], concurrency=participants, timeout_s=timeout_s
-    )
-    return tokens, ballots, _summary("bare insert", lat, el, st)
+    base: str,
+    slug: str,
+    *,
+    participants: int,
+    trials: int,
+    think_s: float,
+    timeout_s: float,
+    server_pid: int,
+) -> tuple[list[str], list[dict]]:
+    """Closed loop (each participant answers as soon as the last answer returned: the
+    server's capacity), then paced (``think_s`` between answers: latency under a load a
+    study can meet); ballots and bare insert alternate so both see the same machine."""
+    tokens: list[str] = []
+    rows = []
+    for pace in (0.0, think_s):
+        label = "closed loop" if pace == 0 else f"paced {pace:g} s"
+        batch = await _start_sessions(base, slug, participants)
+        tokens += batch
+        jobs = [_ballot_job(t, k, trials, pace) for k, t in enumerate(batch)]
+        phase = Phase(f"ballots, {label}")
+        rows.append(
+            (await _run_phase(phase, base, jobs, timeout_s=timeout_s, server_pid=server_pid)).row()
+        )
+        jobs = [_bare_job(k + len(tokens), trials, pace) for k in range(participants)]
+        phase = Phase(f"bare, {label}")
+        rows.append(
+            (await _run_phase(phase, base, jobs, timeout_s=timeout_s, server_pid=server_pid)).row()
+        )
+    return tokens, rows
 
 
 def verify(database_url: str, tokens: list[str], trials: int) -> dict:
@@ -324,6 +421,13 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         help="ballots per participant (default: every trial of the study, 36)",
     )
+    p.add_argument(
+        "--think-s",
+        type=float,
+        default=2.0,
+        help="paced phase: mean time between a participant's answers (uniform 0.5x..1.5x); "
+        "a thesis trial lasts a 40 s segment, so 2 s is a 20x faster study",
+    )
     p.add_argument("--pg-url", default=os.environ.get("VISPRO_BENCH_PG_URL", DEFAULT_PG))
     p.add_argument("--port", type=int, default=18765)
     p.add_argument("--timeout-s", type=float, default=300.0)
@@ -363,13 +467,15 @@ def main(argv: list[str] | None = None) -> int:
             )
             base = f"http://127.0.0.1:{args.port}"
             _wait_ready(base)
-            tokens, ballots, bare = asyncio.run(
+            tokens, rows = asyncio.run(
                 load(
                     base,
                     info["slug"],
                     participants=args.participants,
                     trials=trials,
+                    think_s=args.think_s,
                     timeout_s=args.timeout_s,
+                    server_pid=server.pid,
                 )
             )
             check = verify(url, tokens, trials)
@@ -385,16 +491,24 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.participants} concurrent participants x {trials} ballots "
         f"(+~10% retries), uvicorn on 127.0.0.1, PostgreSQL"
     )
-    for row in (ballots, bare):
+    for row in rows:
         print(
-            f"  {row['name']:<12} {row['requests']:6d} requests in {row['seconds']:6.2f} s: "
-            f"{row['per_s']:7.1f}/s  p50 {row['p50_ms']:6.1f} ms  p99 {row['p99_ms']:6.1f} ms"
-            f"  statuses {row['statuses']}"
+            f"  {row['name']:<20} {row['requests']:6d} requests in {row['seconds']:6.2f} s: "
+            f"{row['per_s']:7.1f}/s  p50 {row['p50_ms']:7.1f} ms  p95 {row['p95_ms']:7.1f} ms  "
+            f"p99 {row['p99_ms']:7.1f} ms\n"
+            f"  {'':<20} CPU ms per request: server {row['server_cpu_ms']:.2f}, "
+            f"PostgreSQL {row['db_cpu_ms']:.2f}, client {row['client_cpu_ms']:.2f}; "
+            f"statuses {row['statuses']}"
         )
-    ratio = ballots["per_s"] / bare["per_s"]
+    closed, closed_bare, paced, paced_bare = rows
     print(
-        f"  ratio ballots/bare: {ratio:.2f} (target >= 0.5); ballot p99 "
-        f"{ballots['p99_ms']:.1f} ms (target < 100)"
+        f"  ratio ballots/bare at saturation: {closed['per_s'] / closed_bare['per_s']:.2f} "
+        f"(target >= 0.5); CPU per request bare/ballot: "
+        f"{_total_cpu(closed_bare) / _total_cpu(closed):.2f}\n"
+        f"  ballot p99 paced: {paced['p99_ms']:.1f} ms (target < 100) at "
+        f"{paced['per_s']:.0f} requests/s; closed loop: {closed['p99_ms']:.0f} ms, which is "
+        f"queueing ({args.participants} in flight / {closed['per_s']:.0f} per s = "
+        f"{1000 * args.participants / closed['per_s']:.0f} ms)"
     )
     print(
         f"  stored {check['stored']} of {check['expected']} ballots, "
@@ -402,6 +516,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{check['answered_counters']}: {'OK' if check['ok'] else 'MISMATCH'}"
     )
     return 0 if check["ok"] else 1
+
+
+def _total_cpu(row: dict) -> float:
+    return row["server_cpu_ms"] + row["db_cpu_ms"] + row["client_cpu_ms"]
 
 
 def _wait_ready(base: str, *, timeout_s: float = 30.0) -> None:

@@ -448,7 +448,13 @@ def start_embedded_worker(settings: Settings) -> WorkerHandle:
 
 
 def run_worker(settings: Settings, *, concurrency: int = 1) -> int:
-    """``vispro worker``: run until SIGINT or SIGTERM, then stop cleanly; returns 0."""
+    """``vispro worker``: run until SIGINT or SIGTERM, then stop cleanly; returns 0.
+
+    The process first lowers its priority by ``settings.worker_nice`` (its consumer threads
+    and decoders inherit it), so that jobs use the CPU the API leaves idle.
+    """
+    if settings.worker_nice:
+        os.nice(settings.worker_nice)
     handle = start_worker(settings, concurrency=concurrency)
     stop = threading.Event()
 

@@ -7,14 +7,13 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Body, Path, Request, Response
 from fastapi.responses import FileResponse
 
-from backend.captures.models import Stimulus
 from backend.db import SessionDep
 from backend.errors import NotFound
 from backend.media import MediaStore
 from backend.ratelimit import BALLOTS, SESSIONS, limit
 from backend.sessions import service
-from backend.sessions.deps import ParticipantDep, SessionContext
 from backend.sessions.schemas import (
+    TOKEN_PATTERN,
     BallotIn,
     BallotOut,
     CompletionOut,
@@ -35,23 +34,31 @@ MEDIA_TYPES = {
 }
 
 
-def _session_out(session, ctx: SessionContext, *, resumed: bool = False) -> SessionOut:
-    ps, study = ctx.ps, ctx.study
-    answered = service.answered_indices(session=session, ps=ps)
+def _session_out(view: service.SessionView, *, resumed: bool = False) -> SessionOut:
     return SessionOut(
-        token=ps.token,
+        token=view.token,
         study=StudyBrief(
-            slug=study.slug, title=study.title, question=study.question, status=study.status
+            slug=view.study_slug,
+            title=view.study_title,
+            question=view.question,
+            status=view.study_status,
         ),
-        trial_count=ps.trial_count,
-        answered=len(answered),
-        next_trial_index=service.next_trial_index(ps, answered),
-        done=len(answered) >= ps.trial_count,
-        completed=ps.status == "completed",
-        completion_code=ps.completion_code,
-        redirect_url=study.redirect_url if ps.status == "completed" else None,
+        trial_count=view.trial_count,
+        answered=len(view.answered),
+        next_trial_index=view.next_trial_index(),
+        done=len(view.answered) >= view.trial_count,
+        completed=view.completed,
+        completion_code=view.completion_code,
+        redirect_url=view.redirect_url if view.completed else None,
         resumed=resumed,
     )
+
+
+# The routes below that take a token use the app's engine directly rather than the ORM
+# session dependency: each is then one function on one worker thread (a dependency is a
+# thread hop of its own) and one or two round trips to the database (backend/sessions/
+# service.py). The token's pattern is checked before any of them runs.
+Token = Annotated[str, Path(pattern=TOKEN_PATTERN)]
 
 
 @router.post(
@@ -68,7 +75,7 @@ def start_session(
     body: Annotated[SessionStart | None, Body()] = None,
 ) -> SessionOut:
     limit(request, SESSIONS)
-    ps, study, resumed = service.start_session(
+    ps, _study, resumed = service.start_session(
         session=session,
         slug=slug,
         external_id=body.external_id if body else None,
@@ -76,16 +83,16 @@ def start_session(
     )
     if resumed:
         response.status_code = 200
-    out = _session_out(session, SessionContext(ps, study), resumed=resumed)
+    view = service.load_view(session.connection(), ps.token)
     session.close()  # give the connection back on this thread (see backend/db.py)
-    return out
+    return _session_out(view, resumed=resumed)
 
 
 @router.get("/sessions/{token}", response_model=SessionOut)
-def get_session(ctx: ParticipantDep, session: SessionDep) -> SessionOut:
-    out = _session_out(session, ctx)
-    session.close()
-    return out
+def get_session(token: Token, request: Request) -> SessionOut:
+    with request.app.state.engine.connect() as conn:
+        view = service.load_view(conn, token)
+    return _session_out(view)
 
 
 def _ref(token: str, stimulus_id: int, frozen: bool) -> StimulusRef:
@@ -97,24 +104,23 @@ def _ref(token: str, stimulus_id: int, frozen: bool) -> StimulusRef:
 
 @router.get("/sessions/{token}/trials/{index}", response_model=TrialOut)
 def get_trial(
-    ctx: ParticipantDep, session: SessionDep, index: Annotated[int, Path(ge=0, le=100_000)]
+    token: Token, index: Annotated[int, Path(ge=0, le=100_000)], request: Request
 ) -> TrialOut:
-    ps, study = ctx.ps, ctx.study
-    trial = service.get_trial(ps=ps, index=index)
-    answered = next((b for b in ps.ballots if b.trial_index == index), None)
-    session.close()
-    block_order = list(dict.fromkeys(t["block_position"] for t in ps.trials))
+    with request.app.state.engine.connect() as conn:
+        found = service.load_trial(conn, token, index)
+    view, trial = found.session, found.trial
+    block_order = list(dict.fromkeys(t["block_position"] for t in view.trials))
     return TrialOut(
         trial_index=index,
-        trial_count=ps.trial_count,
+        trial_count=view.trial_count,
         practice=trial.kind == "practice",
         block=block_order.index(trial.block_position) + 1,
-        question=study.question,
-        left=_ref(ps.token, trial.left_stimulus_id, trial.left_frozen),
-        right=_ref(ps.token, trial.right_stimulus_id, trial.right_frozen),
-        audio_url=f"/api/sessions/{ps.token}/media/{trial.left_stimulus_id}.wav",
-        playback=PlaybackRules(min_plays=1, max_replays=study.max_replays),
-        answered_choice=answered.choice if answered else None,
+        question=view.question,
+        left=_ref(token, trial.left_stimulus_id, trial.left_frozen),
+        right=_ref(token, trial.right_stimulus_id, trial.right_frozen),
+        audio_url=f"/api/sessions/{token}/media/{trial.left_stimulus_id}.wav",
+        playback=PlaybackRules(min_plays=1, max_replays=view.max_replays),
+        answered_choice=found.answered_choice,
     )
 
 
@@ -124,29 +130,26 @@ def get_trial(
     status_code=201,
     responses={200: {"model": BallotOut, "description": "already stored (a retry)"}},
 )
-def post_ballot(
-    body: BallotIn, ctx: ParticipantDep, request: Request, response: Response, session: SessionDep
-) -> BallotOut:
-    limit(request, BALLOTS, key=ctx.ps.token)
-    result = service.submit_ballot(session=session, ps=ctx.ps, study=ctx.study, ballot_in=body)
+def post_ballot(token: Token, body: BallotIn, request: Request, response: Response) -> BallotOut:
+    limit(request, BALLOTS, key=token)
+    result = service.store_ballot(request.app.state.engine, token, body)
     if not result.stored:
         response.status_code = 200
-    answered = service.answered_indices(session=session, ps=ctx.ps)
-    session.close()  # the connection goes back before the response is written
+    view = result.session
     return BallotOut(
         trial_index=body.trial_index,
-        choice=result.ballot.choice,
+        choice=result.choice,
         stored=result.stored,
-        answered=len(answered),
-        trial_count=ctx.ps.trial_count,
-        next_trial_index=service.next_trial_index(ctx.ps, answered),
+        answered=len(view.answered),
+        trial_count=view.trial_count,
+        next_trial_index=view.next_trial_index(),
     )
 
 
 @router.post("/sessions/{token}/complete", response_model=CompletionOut)
-def complete(ctx: ParticipantDep, session: SessionDep) -> CompletionOut:
-    ps = service.complete_session(session=session, ps=ctx.ps, study=ctx.study)
-    return CompletionOut(completion_code=ps.completion_code, redirect_url=ctx.study.redirect_url)
+def complete(token: Token, request: Request) -> CompletionOut:
+    view = service.complete_session(request.app.state.engine, token)
+    return CompletionOut(completion_code=view.completion_code, redirect_url=view.redirect_url)
 
 
 @router.get(
@@ -155,21 +158,15 @@ def complete(ctx: ParticipantDep, session: SessionDep) -> CompletionOut:
     responses={200: {"content": {"application/octet-stream": {}}}},
 )
 def get_media(
-    ctx: ParticipantDep,
+    token: Token,
     request: Request,
-    session: SessionDep,
     stimulus_id: Annotated[int, Path(ge=1, le=2**31 - 1)],
     ext: Literal["fap", "csv", "wav"],
 ) -> FileResponse:
     """A stimulus file, only to a session that has this stimulus in one of its trials."""
-    allowed = {t["left_stimulus_id"] for t in ctx.ps.trials} | {
-        t["right_stimulus_id"] for t in ctx.ps.trials
-    }
-    stimulus = session.get(Stimulus, stimulus_id) if stimulus_id in allowed else None
-    if stimulus is None:
-        raise NotFound(f"stimulus {stimulus_id} is not part of this session")
-    media = {"fap": stimulus.fap_media, "csv": stimulus.csv_media, "wav": stimulus.audio_media}[ext]
-    path = MediaStore(request.app.state.settings.media_dir).path(media)
+    with request.app.state.engine.connect() as conn:
+        sha = service.stimulus_media_sha(conn, token, stimulus_id, ext)
+    path = MediaStore(request.app.state.settings.media_dir).path_for(sha)
     if not path.is_file():
         raise NotFound(f"the {ext} file of stimulus {stimulus_id} is missing from the store")
     return FileResponse(

@@ -10,15 +10,13 @@ from __future__ import annotations
 
 import secrets
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import timedelta
 
-from sqlalchemy import func, select, update
-from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy import Connection, Engine, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from backend.auth.service import as_utc
 from backend.db import utcnow
 from backend.errors import (
     BallotConflict,
@@ -28,17 +26,12 @@ from backend.errors import (
     StudyFull,
     StudyNotOpen,
 )
-from backend.sessions.models import Ballot, ParticipantSession
+from backend.sessions import queries
+from backend.sessions.models import ParticipantSession
 from backend.sessions.schemas import BallotIn
 from backend.studies import ordering
 from backend.studies.models import Study
 from backend.studies.service import design_of, get_study_by_slug
-
-
-@dataclass
-class BallotResult:
-    ballot: Ballot
-    stored: bool
 
 
 def _live_filter(study_id: int, slot_timeout_s: float):
@@ -155,58 +148,111 @@ def start_session(
     return ps, study, False
 
 
-def get_session_by_token(*, session: Session, token: str) -> ParticipantSession:
-    ps = session.scalar(select(ParticipantSession).where(ParticipantSession.token == token))
-    if ps is None:
+@dataclass(frozen=True)
+class SessionView:
+    """What the participant routes need of a session and its study: one joined row.
+
+    Read with one query (:func:`load_view`) so that a participant request costs one database
+    round trip before its own work; a ballot costs two in all on PostgreSQL
+    (docs/backend.md, "The participant path").
+    """
+
+    id: int
+    token: str
+    trials: list
+    trial_count: int
+    status: str
+    completion_code: str | None
+    study_id: int
+    study_slug: str
+    study_title: str
+    question: str
+    study_status: str
+    max_replays: int
+    redirect_url: str | None
+    study_completion_code: str | None
+    answered: frozenset[int]
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    def next_trial_index(self, answered: frozenset[int] | None = None) -> int | None:
+        done = self.answered if answered is None else answered
+        return next((i for i in range(self.trial_count) if i not in done), None)
+
+    def trial(self, index: int) -> ordering.Trial:
+        if not 0 <= index < self.trial_count:
+            raise NotFound(
+                f"trial {index} does not exist; this session has trials 0 to {self.trial_count - 1}"
+            )
+        return ordering.Trial.from_json(self.trials[index])
+
+    def stimulus_ids(self) -> set[int]:
+        return {t["left_stimulus_id"] for t in self.trials} | {
+            t["right_stimulus_id"] for t in self.trials
+        }
+
+
+def _parse_answered(value) -> frozenset[int]:
+    """The answered indices as :func:`queries.session_view` returns them."""
+    if value is None:
+        return frozenset()
+    if isinstance(value, str):
+        return frozenset(int(v) for v in value.split(",") if v)
+    return frozenset(value)
+
+
+def load_view(conn: Connection, token: str) -> SessionView:
+    """The session of ``token`` with its study and answered trials, or :class:`NotFound`."""
+    row = conn.execute(queries.session_view(conn.dialect.name), {"token": token}).first()
+    if row is None:
         raise NotFound("no participant session with this token")
-    return ps
+    *fields, answered = row
+    return SessionView(*fields, answered=_parse_answered(answered))
 
 
-def answered_indices(*, session: Session, ps: ParticipantSession) -> set[int]:
-    return set(session.scalars(select(Ballot.trial_index).where(Ballot.session_id == ps.id)))
+@dataclass(frozen=True)
+class TrialView:
+    session: SessionView  # its ``answered`` is not read (empty)
+    trial: ordering.Trial
+    answered_choice: str | None
 
 
-def next_trial_index(ps: ParticipantSession, answered: set[int]) -> int | None:
-    for i in range(ps.trial_count):
-        if i not in answered:
-            return i
-    return None
+def load_trial(conn: Connection, token: str, index: int) -> TrialView:
+    """One trial of the session of ``token`` and its answer if it has one: one query."""
+    row = conn.execute(queries.trial_view(), {"token": token, "index": index}).first()
+    if row is None:
+        raise NotFound("no participant session with this token")
+    *fields, choice = row
+    view = SessionView(*fields, answered=frozenset())
+    return TrialView(session=view, trial=view.trial(index), answered_choice=choice)
 
 
-def get_trial(*, ps: ParticipantSession, index: int) -> ordering.Trial:
-    if not 0 <= index < ps.trial_count:
-        raise NotFound(
-            f"trial {index} does not exist; this session has trials 0 to {ps.trial_count - 1}"
-        )
-    return ordering.Trial.from_json(ps.trials[index])
+@dataclass(frozen=True)
+class StoredBallot:
+    choice: str
+    stored: bool  # False: the same ballot was already stored (a retry)
+    session: SessionView  # as after this ballot (its trial among the answered ones)
 
 
-def _insert(session: Session):
-    dialect = session.get_bind().dialect.name
-    if dialect == "postgresql":
-        return postgresql.insert(Ballot)
-    if dialect == "sqlite":
-        return sqlite.insert(Ballot)
-    raise RuntimeError(f"ballot insert not implemented for {dialect}")  # pragma: no cover
-
-
-def submit_ballot(
-    *, session: Session, ps: ParticipantSession, study: Study, ballot_in: BallotIn
-) -> BallotResult:
-    """Store a ballot once. Same ballot again: not stored again; other choice: 409."""
-    if study.status != "open":
-        raise StudyNotOpen(f"study {study.slug!r} is closed; ballots are no longer accepted")
-    trial = get_trial(ps=ps, index=ballot_in.trial_index)
+def _ballot_row(view: SessionView, ballot_in: BallotIn) -> dict:
+    """The parameters of a ballot's insert (:data:`queries.BALLOT_COLUMNS` and ``now``),
+    after the checks a ballot must pass: the study open, the trial existing, the plays."""
+    if view.study_status != "open":
+        raise StudyNotOpen(f"study {view.study_slug!r} is closed; ballots are no longer accepted")
+    trial = view.trial(ballot_in.trial_index)
     if ballot_in.plays < 1:
         raise InvalidInput("the pair must be played at least once before answering (plays >= 1)")
-    if ballot_in.plays > 1 + study.max_replays:
+    if ballot_in.plays > 1 + view.max_replays:
         raise InvalidInput(
             f"plays {ballot_in.plays} is more than this study allows "
-            f"(1 + {study.max_replays} replays)"
+            f"(1 + {view.max_replays} replays)"
         )
     drift = ballot_in.drift
-    values = dict(
-        session_id=ps.id,
+    now = utcnow()
+    return dict(
+        session_id=view.id,
         trial_index=trial.index,
         kind=trial.kind,
         block_position=trial.block_position,
@@ -219,60 +265,81 @@ def submit_ballot(
         drift_mean_ms=drift.mean_ms if drift else None,
         drift_max_ms=drift.max_ms if drift else None,
         diagnostics=drift.model_dump() if drift else None,
-        created_at=utcnow(),
+        created_at=now,
+        now=now,
     )
-    stmt = (
-        _insert(session)
-        .values(**values)
-        .on_conflict_do_nothing(index_elements=["session_id", "trial_index"])
-        .returning(Ballot.id)
+
+
+def store_ballot(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallot:
+    """Store a ballot once. Same ballot again: not stored again; other choice: 409.
+
+    The ballot row and the session's answered counter change together or not at all. On
+    PostgreSQL that is one statement (:func:`queries.store_ballot_once`) in autocommit: with
+    the joined read before it, two round trips. On SQLite, whose CTEs cannot modify data,
+    the insert and the counter's update share one transaction.
+    """
+    dialect = engine.dialect.name
+    if dialect == "postgresql":
+        with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+            view = load_view(conn, token)
+            row = _ballot_row(view, ballot_in)
+            if conn.execute(queries.store_ballot_once(), row).first() is None:
+                return _already_stored(conn, view, ballot_in)
+    else:
+        with engine.begin() as conn:
+            view = load_view(conn, token)
+            row = _ballot_row(view, ballot_in)
+            if conn.execute(queries.insert_ballot(dialect), row).first() is None:
+                return _already_stored(conn, view, ballot_in)
+            conn.execute(queries.count_answer(), {"session_id": view.id, "now": row["now"]})
+    return StoredBallot(ballot_in.choice, True, _with_answer(view, ballot_in.trial_index))
+
+
+def _with_answer(view: SessionView, index: int) -> SessionView:
+    return replace(view, answered=view.answered | {index})
+
+
+def _already_stored(conn: Connection, view: SessionView, ballot_in: BallotIn) -> StoredBallot:
+    existing = conn.scalar(
+        queries.ballot_choice(), {"session_id": view.id, "index": ballot_in.trial_index}
     )
-    new_id = session.execute(stmt).scalar()
-    if new_id is None:
-        existing = session.scalar(
-            select(Ballot).where(Ballot.session_id == ps.id, Ballot.trial_index == trial.index)
+    if existing != ballot_in.choice:
+        raise BallotConflict(
+            f"trial {ballot_in.trial_index} already has the answer {existing!r}; an answer "
+            "cannot be changed"
         )
-        if existing.choice != ballot_in.choice:
-            raise BallotConflict(
-                f"trial {trial.index} already has the answer {existing.choice!r}; an answer "
-                "cannot be changed"
-            )
-        return BallotResult(existing, stored=False)
-    session.execute(
-        update(ParticipantSession)
-        .where(ParticipantSession.id == ps.id)
-        .values(answered=ParticipantSession.answered + 1, last_seen_at=utcnow())
-    )
-    session.commit()
-    # No reload: the row is exactly what was inserted.
-    return BallotResult(Ballot(id=new_id, **values), stored=True)
+    return StoredBallot(existing, False, _with_answer(view, ballot_in.trial_index))
 
 
-def complete_session(
-    *, session: Session, ps: ParticipantSession, study: Study
-) -> ParticipantSession:
+def complete_session(engine: Engine, token: str) -> SessionView:
     """Mark the session complete (idempotent) once every trial has a ballot."""
-    if ps.status == "completed":
-        return ps
-    answered = answered_indices(session=session, ps=ps)
-    missing = ps.trial_count - len(answered)
-    if missing > 0:
-        first = next_trial_index(ps, answered)
-        raise SessionIncomplete(
-            f"{missing} of {ps.trial_count} trials have no ballot yet (the first is trial {first})"
+    with engine.begin() as conn:
+        view = load_view(conn, token)
+        if view.completed:
+            return view
+        missing = view.trial_count - len(view.answered)
+        if missing > 0:
+            raise SessionIncomplete(
+                f"{missing} of {view.trial_count} trials have no ballot yet (the first is "
+                f"trial {view.next_trial_index()})"
+            )
+        code = view.study_completion_code or f"VP-{secrets.token_hex(4).upper()}"
+        conn.execute(
+            queries.complete_session(), {"session_id": view.id, "code": code, "now": utcnow()}
         )
-    code = study.completion_code or f"VP-{secrets.token_hex(4).upper()}"
-    session.execute(
-        update(ParticipantSession)
-        .where(ParticipantSession.id == ps.id, ParticipantSession.status == "active")
-        .values(
-            status="completed", completed_at=utcnow(), completion_code=code, last_seen_at=utcnow()
-        )
-    )
-    session.commit()
-    session.refresh(ps)
-    return ps
+        # A concurrent completion may have won the race: read back what is stored.
+        return load_view(conn, token)
 
 
-def last_seen_stale(ps: ParticipantSession, *, slot_timeout_s: float) -> bool:
-    return as_utc(ps.last_seen_at) < utcnow() - timedelta(seconds=slot_timeout_s)
+def stimulus_media_sha(conn: Connection, token: str, stimulus_id: int, ext: str) -> str:
+    """The checksum of one file of a stimulus the session of ``token`` shows, or NotFound."""
+    row = conn.execute(
+        queries.stimulus_media(ext), {"token": token, "stimulus_id": stimulus_id}
+    ).first()
+    if row is None:
+        raise NotFound("no participant session with this token")
+    trials, sha = row
+    shown = any(stimulus_id in (t["left_stimulus_id"], t["right_stimulus_id"]) for t in trials)
+    if not shown or sha is None:
+        raise NotFound(f"stimulus {stimulus_id} is not part of this session")
+    return sha

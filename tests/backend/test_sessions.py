@@ -73,6 +73,40 @@ def test_ballots_are_idempotent_and_conflicts_refused(client, open_study, db):
     assert client.get(f"/api/sessions/{token}").json()["next_trial_index"] == 1
 
 
+def test_answers_out_of_order_keep_the_counter_and_the_next_trial(client, open_study, db):
+    """The ballot's reply names the first unanswered trial whatever order answers came in,
+    and the session's counter (progress pages read it) equals the stored ballots."""
+    from backend.sessions.models import ParticipantSession
+
+    token = start(client, open_study).json()["token"]
+    url = f"/api/sessions/{token}/ballots"
+    replies = [client.post(url, json=ballot(i)).json() for i in (3, 0, 1)]
+    assert [(r["answered"], r["next_trial_index"]) for r in replies] == [(1, 0), (2, 1), (3, 2)]
+    retry = client.post(url, json=ballot(1))
+    assert (retry.status_code, retry.json()["answered"], retry.json()["next_trial_index"]) == (
+        200,
+        3,
+        2,
+    )
+    assert db.scalar(select(ParticipantSession.answered)) == 3
+    trial = client.get(f"/api/sessions/{token}/trials/3").json()
+    assert (trial["answered_choice"], trial["trial_index"]) == ("left", 3)
+    assert client.get(f"/api/sessions/{token}/trials/2").json()["answered_choice"] is None
+    stored = db.scalar(select(Ballot).where(Ballot.trial_index == 3))
+    trial3 = db.scalar(select(ParticipantSession.trials))[3]
+    assert (stored.kind, stored.left_condition, stored.right_condition) == (
+        trial3["kind"],
+        trial3["left"],
+        trial3["right"],
+    )
+    assert stored.diagnostics == {
+        "mean_ms": 3.5,
+        "max_ms": 12.0,
+        "samples": 240,
+        "dropped_frames": 0,
+    }
+
+
 def test_bad_ballots_are_refused_with_a_message(client, open_study, db):
     token = start(client, open_study).json()["token"]
     url = f"/api/sessions/{token}/ballots"

@@ -5,7 +5,11 @@ The test enumerates the app's routes itself, so a new route without a row fails 
 row, and think about who may call it). A caller is *allowed* when the answer is 2xx or a 4xx
 that is not about access (422 bad body, 409 conflict...); *refused* when it is 401, 403 or
 404 (404 hides the existence of another experimenter's study). Requests carry no body, so
-allowed callers of routes that need one get 422: access is decided before the body.
+allowed callers of routes that need one get 422: access is decided before the body. The
+participant routes that take a body get a valid one (``BODIES``) instead: they check the
+token in the same database read that does their work, after FastAPI has validated the body
+(backend/sessions/router.py), so a stranger's malformed body gets the same 422 that anyone
+gets, which says nothing about the token.
 
 Roles:
 - ``anonymous``: no credentials (on participant routes: an invented, well-formed token);
@@ -105,6 +109,15 @@ ACCESS: dict[tuple[str, str], frozenset[str]] = {
     ("POST", "/api/sessions/{token}/ballots"): PARTICIPANT,
     ("POST", "/api/sessions/{token}/complete"): PARTICIPANT,
     ("GET", "/api/sessions/{token}/media/{stimulus_id}.{ext}"): PARTICIPANT,
+}
+# Bodies sent instead of none (see the module's docstring): a ballot every caller could send.
+BODIES = {
+    ("POST", "/api/sessions/{token}/ballots"): {
+        "trial_index": 0,
+        "choice": "left",
+        "response_ms": 1500,
+        "plays": 1,
+    },
 }
 # Routes whose call changes or removes what they address get a throwaway target per call.
 DESTRUCTIVE = {
@@ -308,7 +321,9 @@ def test_route_matrix(world):
         for role in ROLES:
             headers, email = _caller(world, role)
             url = path.format(**targets.params(method, path, role, email))
-            resp = world.client.request(method, url, headers=headers)
+            resp = world.client.request(
+                method, url, headers=headers, json=BODIES.get((method, path))
+            )
             n += 1
             refused = resp.status_code in (401, 403, 404)
             if resp.status_code >= 500:

@@ -51,6 +51,7 @@ class WorkerProcess:
                 "VISPRO_JOB_HEARTBEAT_S": str(settings.job_heartbeat_s),
                 "VISPRO_JOB_STALE_AFTER_S": str(settings.job_stale_after_s),
                 "VISPRO_JOB_MAX_ATTEMPTS": str(settings.job_max_attempts),
+                "VISPRO_WORKER_NICE": str(settings.worker_nice),
                 "PYTHONPATH": str(REPO),
             }
         )

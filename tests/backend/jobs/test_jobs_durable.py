@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from datetime import timedelta
@@ -255,6 +256,20 @@ def test_sigterm_stops_cleanly_and_hands_the_job_back(
     job = _job(session_factory, job_id)
     assert job.attempts == 1  # the interrupted attempt is not counted
     assert len(_result_rows(session_factory, job_id)) == 1
+
+
+def _nice_of(pid: int) -> int:
+    """Field 19 of /proc/PID/stat (the 17th after the command name's closing parenthesis)."""
+    with open(f"/proc/{pid}/stat") as fh:
+        return int(fh.read().rsplit(")", 1)[1].split()[16])
+
+
+def test_worker_runs_below_the_api_priority(tmp_path, database_url, spawn_worker):
+    """``vispro worker`` lowers its priority by VISPRO_WORKER_NICE: jobs get the CPU the
+    participants' requests leave idle."""
+    settings = make_settings(tmp_path, database_url, redis=False, worker_nice=7)
+    worker = spawn_worker(settings).wait_ready()
+    assert _nice_of(worker.pid) == min(19, os.nice(0) + 7)
 
 
 @pytest.mark.parametrize("database_url", ["postgresql"], indirect=True)
