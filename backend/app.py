@@ -18,7 +18,7 @@ from backend.captures.router import router as captures_router
 from backend.db import make_engine, make_sessionmaker
 from backend.errors import install_error_handlers
 from backend.jobs.router import router as jobs_router
-from backend.media import MediaStore
+from backend.media import BlobCache, MediaStore
 from backend.ratelimit import RateLimiter
 from backend.reports_api import router as reports_router
 from backend.sessions.router import router as sessions_router
@@ -62,6 +62,7 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
     app.state.settings = settings
     app.state.engine = make_engine(settings.resolved_database_url, **_pool_options(settings))
     app.state.sessionmaker = make_sessionmaker(app.state.engine)
+    app.state.media_cache = BlobCache(max_bytes=settings.media_cache_mb * 1024 * 1024)
     app.state.rate_limiter = RateLimiter(settings.redis_url, enabled=settings.rate_limits_enabled)
     install_error_handlers(app)
 

@@ -17,7 +17,9 @@ import os
 import secrets
 import shutil
 import socket
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
@@ -366,3 +368,42 @@ def discard_new_blobs(session_factory, store: MediaStore, blobs: Iterable[Stored
     for blob in created:
         if blob.sha256 not in known:
             store.remove(blob.sha256)
+
+
+class BlobCache:
+    """The bytes of recently served small files, shared by the threads of one API process.
+
+    Stored files never change (their name is the SHA-256 of their bytes), so an entry can
+    never go stale: a participant's stimulus streams and audio are read from disk once per
+    process rather than once per participant. Bounded by ``max_bytes`` (least recently used
+    entries go first); files over ``max_item_bytes`` are not kept (the caller streams them).
+    """
+
+    def __init__(self, *, max_bytes: int, max_item_bytes: int = 8 * 1024 * 1024) -> None:
+        self.max_bytes, self.max_item_bytes = max_bytes, max_item_bytes
+        self._items: OrderedDict[str, bytes] = OrderedDict()
+        self._size = 0
+        self._lock = threading.Lock()
+
+    def get(self, store: MediaStore, sha256: str) -> bytes | None:
+        """The file's bytes, read on a miss; None when it is too large to keep.
+
+        Raises FileNotFoundError when the store has no such file.
+        """
+        with self._lock:
+            data = self._items.get(sha256)
+            if data is not None:
+                self._items.move_to_end(sha256)
+                return data
+        path = store.path_for(sha256)
+        if path.stat().st_size > min(self.max_item_bytes, self.max_bytes):
+            return None
+        data = path.read_bytes()
+        with self._lock:
+            if sha256 not in self._items:
+                self._items[sha256] = data
+                self._size += len(data)
+                while self._size > self.max_bytes:
+                    _, old = self._items.popitem(last=False)
+                    self._size -= len(old)
+        return data

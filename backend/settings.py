@@ -42,6 +42,8 @@ class Settings(BaseSettings):
     worker_nice: int = Field(default=10, ge=0, le=19)
     # participant sessions
     session_slot_timeout_s: float = 2 * 3600.0  # abandoned sessions release their slot
+    # each API process keeps the bytes of recently served stimulus files (backend/media.py)
+    media_cache_mb: int = Field(default=128, ge=0, le=65536)
     rate_limits_enabled: bool = True  # backend/ratelimit.py; load tests may turn them off
     cookie_secure: bool | None = None  # None: Secure when the request came over HTTPS
 

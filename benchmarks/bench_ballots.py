@@ -49,6 +49,7 @@ from sqlalchemy import Column, Integer, MetaData, String, Table, insert
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.cpu import postgres_cpu_s, process_cpu_s  # noqa: E402
 from benchmarks.load_http import HttpPool  # noqa: E402
 
 DEFAULT_PG = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
@@ -208,25 +209,6 @@ def prepare(database_url: str, data_dir: Path) -> dict:
 # --------------------------------------------------------------------------- load
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` so far (Linux /proc)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _postgres_cpu_s() -> float:
-    """CPU seconds of every running PostgreSQL process on this host (the database's side)."""
-    total = 0.0
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            text = stat.read_text()
-        except OSError:  # the process exited
-            continue
-        if "(postgres)" in text:
-            total += _cpu_s(int(stat.parent.name))
-    return total
-
-
 def _percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     k = min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))
@@ -276,7 +258,7 @@ async def _run_phase(phase: Phase, base: str, jobs, *, timeout_s: float, server_
         return resp
 
     t0, c0 = time.perf_counter(), time.process_time()
-    s0, d0 = _cpu_s(server_pid), _postgres_cpu_s()
+    s0, d0 = process_cpu_s(server_pid), postgres_cpu_s()
     try:
         await asyncio.wait_for(asyncio.gather(*(job(timed) for job in jobs)), timeout_s)
     finally:
@@ -284,8 +266,8 @@ async def _run_phase(phase: Phase, base: str, jobs, *, timeout_s: float, server_
     phase.seconds = time.perf_counter() - t0
     phase.cpu_s = {
         "client": time.process_time() - c0,
-        "server": _cpu_s(server_pid) - s0,
-        "db": _postgres_cpu_s() - d0,
+        "server": process_cpu_s(server_pid) - s0,
+        "db": postgres_cpu_s() - d0,
     }
     return phase
 

@@ -35,6 +35,7 @@ import httpx
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.cpu import group_cpu_s, postgres_cpu_s  # noqa: E402
 from benchmarks.load_participants import run_load  # noqa: E402
 from benchmarks.load_study import build_study, check_exactly_once, stored_ballots  # noqa: E402
 from scripts.scaled import Scaled  # noqa: E402
@@ -129,6 +130,17 @@ def _demo_study(scaled: Scaled) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _cpu_split(scaled) -> dict[str, float]:
+    """CPU seconds so far of the API processes, the workers, PostgreSQL and this process
+    (the load generator and the churn thread)."""
+    return {
+        "api": sum(group_cpu_s(p.pid) for p in scaled.api_procs),
+        "workers": sum(group_cpu_s(p.pid) for p in scaled.worker_procs),
+        "postgres": postgres_cpu_s(),
+        "load_generator": time.process_time(),
+    }
+
+
 def _phase(
     scaled,
     study_slug,
@@ -144,6 +156,7 @@ def _phase(
     churn = CaptureChurn(scaled.base_url, admin_token, capture_ids)
     churn.start()
     t0 = time.perf_counter()
+    cpu0 = _cpu_split(scaled)
     result = asyncio.run(
         run_load(
             scaled.base_url,
@@ -156,8 +169,12 @@ def _phase(
             id_prefix=name,
         )
     )
+    cpu1 = _cpu_split(scaled)
     churn.stop()
     summary = result.summary()
+    wall = time.perf_counter() - t0
+    # where the two cores went during the phase (seconds of CPU per second of wall time)
+    summary["cores_used"] = {k: round((cpu1[k] - cpu0[k]) / wall, 2) for k in cpu0}
     check = check_exactly_once(result.acked, stored_ballots(scaled.database_url, study_id))
     summary["db_check"] = {
         "acknowledged": len(result.acked),

@@ -447,6 +447,29 @@ def start_embedded_worker(settings: Settings) -> WorkerHandle:
     return start_worker(settings, concurrency=1)
 
 
+AUTOGROUP = "/proc/self/autogroup"
+
+
+def lower_priority(nice: int) -> None:
+    """Lower this process's CPU priority by ``nice`` (threads started later inherit it).
+
+    Linux with autogroups (``/proc/sys/kernel/sched_autogroup_enabled``) shares the CPU
+    between sessions first and applies nice values only within one, so a worker started in
+    a session of its own (scripts/scaled.py, a container's entry point) would still take an
+    equal share beside the API. Such a worker, the leader of its session, also lowers its
+    autogroup's priority; a worker sharing a session (started from the API's shell) leaves
+    the group alone, which would lower the API too.
+    """
+    os.nice(nice)
+    if os.getsid(0) != os.getpid() or not os.path.exists(AUTOGROUP):
+        return
+    try:
+        with open(AUTOGROUP, "w") as fh:
+            fh.write(str(nice))
+    except OSError as exc:  # a read-only /proc (some containers): the nice value still holds
+        log.info("could not lower the autogroup's priority: %s", exc)
+
+
 def run_worker(settings: Settings, *, concurrency: int = 1) -> int:
     """``vispro worker``: run until SIGINT or SIGTERM, then stop cleanly; returns 0.
 
@@ -454,7 +477,7 @@ def run_worker(settings: Settings, *, concurrency: int = 1) -> int:
     and decoders inherit it), so that jobs use the CPU the API leaves idle.
     """
     if settings.worker_nice:
-        os.nice(settings.worker_nice)
+        lower_priority(settings.worker_nice)
     handle = start_worker(settings, concurrency=concurrency)
     stop = threading.Event()
 

@@ -162,15 +162,25 @@ def get_media(
     request: Request,
     stimulus_id: Annotated[int, Path(ge=1, le=2**31 - 1)],
     ext: Literal["fap", "csv", "wav"],
-) -> FileResponse:
-    """A stimulus file, only to a session that has this stimulus in one of its trials."""
+) -> Response:
+    """A stimulus file, only to a session that has this stimulus in one of its trials.
+
+    Small files come from the process's cache of stored bytes (one read from disk per
+    process, not per participant); the checksum is the ETag, so a revalidating browser gets
+    304. Larger files are streamed from the store.
+    """
     with request.app.state.engine.connect() as conn:
         sha = service.stimulus_media_sha(conn, token, stimulus_id, ext)
-    path = MediaStore(request.app.state.settings.media_dir).path_for(sha)
-    if not path.is_file():
-        raise NotFound(f"the {ext} file of stimulus {stimulus_id} is missing from the store")
-    return FileResponse(
-        path,
-        media_type=MEDIA_TYPES[ext],
-        headers={"Cache-Control": "private, max-age=86400, immutable"},
-    )
+    headers = {"Cache-Control": "private, max-age=86400, immutable", "ETag": f'"{sha}"'}
+    if request.headers.get("if-none-match") == f'"{sha}"':
+        return Response(status_code=304, headers=headers)
+    store = MediaStore(request.app.state.settings.media_dir)
+    try:
+        data = request.app.state.media_cache.get(store, sha)
+    except FileNotFoundError:
+        raise NotFound(
+            f"the {ext} file of stimulus {stimulus_id} is missing from the store"
+        ) from None
+    if data is None:
+        return FileResponse(store.path_for(sha), media_type=MEDIA_TYPES[ext], headers=headers)
+    return Response(content=data, media_type=MEDIA_TYPES[ext], headers=headers)

@@ -44,14 +44,9 @@ def _live_filter(study_id: int, slot_timeout_s: float):
     )
 
 
-def choose_group(*, session: Session, study: Study, ordinal: int, slot_timeout_s: float) -> int:
-    """The counterbalancing group with the fewest slot-holding sessions.
-
-    Ties go to the participant's round-robin group when it is among the least filled, so
-    that participants arriving together spread over the groups.
-    """
-    n_groups = ordering.group_count(len(study.blocks))
-    counts = Counter(
+def _live_counts(*, session: Session, study: Study, slot_timeout_s: float) -> Counter:
+    """Slot-holding sessions per counterbalancing group (their sum: the slots taken)."""
+    return Counter(
         dict(
             session.execute(
                 select(ParticipantSession.group, func.count())
@@ -60,18 +55,37 @@ def choose_group(*, session: Session, study: Study, ordinal: int, slot_timeout_s
             ).all()
         )
     )
+
+
+def choose_group(counts: Counter, *, n_groups: int, ordinal: int) -> int:
+    """The counterbalancing group with the fewest slot-holding sessions.
+
+    Ties go to the participant's round-robin group when it is among the least filled, so
+    that participants arriving together spread over the groups.
+    """
     fill = [counts.get(g, 0) for g in range(n_groups)]
     least = min(fill)
     preferred = (ordinal - 1) % n_groups
     return preferred if fill[preferred] == least else fill.index(least)
 
 
-def _slots_taken(*, session: Session, study: Study, slot_timeout_s: float) -> int:
-    return session.scalar(
-        select(func.count())
-        .select_from(ParticipantSession)
-        .where(*_live_filter(study.id, slot_timeout_s))
-    )
+# A published study's design never changes (backend/studies/service.py refuses edits to a
+# non-draft), so each API process reads it from the database once per study rather than
+# once per participant (four queries). Keyed with the publication time: a deleted study's
+# id reused by SQLite is another key.
+_DESIGNS: dict[tuple[int, object], ordering.Design] = {}
+_DESIGNS_MAX = 256
+
+
+def _published_design(study: Study) -> ordering.Design:
+    key = (study.id, study.published_at)
+    design = _DESIGNS.get(key)
+    if design is None:
+        design = design_of(study)
+        if len(_DESIGNS) >= _DESIGNS_MAX:
+            _DESIGNS.clear()
+        _DESIGNS[key] = design
+    return design
 
 
 def _by_external_id(session: Session, study: Study, external_id: str):
@@ -97,27 +111,25 @@ def start_session(
             return existing, study, True
     if study.status != "open":
         raise StudyNotOpen(f"study {slug!r} is closed and takes no new participants")
-    if (
-        study.participant_target is not None
-        and _slots_taken(session=session, study=study, slot_timeout_s=slot_timeout_s)
-        >= study.participant_target
-    ):
-        raise StudyFull(
-            f"study {slug!r} has all {study.participant_target} participants it "
-            "needs; thank you for your interest"
-        )
-    design = design_of(study)
-    # An atomic increment numbers the participants without a race (row lock on PostgreSQL,
-    # the database lock on SQLite).
+    design = _published_design(study)
+    # An atomic increment numbers the participants without a race; its row lock (the
+    # database lock on SQLite) lasts until the commit below, so the slots are counted and
+    # the target checked with no other session start in between: the target is exact
+    # (a refusal rolls the increment back).
     ordinal = session.execute(
         update(Study)
         .where(Study.id == study.id)
         .values(session_counter=Study.session_counter + 1)
         .returning(Study.session_counter)
     ).scalar_one()
-    group = choose_group(
-        session=session, study=study, ordinal=ordinal, slot_timeout_s=slot_timeout_s
-    )
+    counts = _live_counts(session=session, study=study, slot_timeout_s=slot_timeout_s)
+    target = study.participant_target
+    if target is not None and counts.total() >= target:
+        session.rollback()
+        raise StudyFull(
+            f"study {slug!r} has all {target} participants it needs; thank you for your interest"
+        )
+    group = choose_group(counts, n_groups=ordering.group_count(len(design.blocks)), ordinal=ordinal)
     seed = ordering.session_seed(study.seed, ordinal)
     trials = ordering.build_trials(design, seed=seed, group=group)
     now = utcnow()

@@ -26,7 +26,7 @@ import hashlib
 import itertools
 import random
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 
 KIND_MAIN, KIND_PRACTICE, KIND_ATTENTION = "main", "practice", "attention"
 
@@ -68,11 +68,16 @@ class Trial:
     expected: str | None = None  # attention checks: "left" or "right"
 
     def to_json(self) -> dict:
-        return asdict(self)
+        # every field is a scalar: a shallow copy is asdict() without its recursion, which
+        # cost 1.5 ms of a session start's 8 (36 trials)
+        return {name: getattr(self, name) for name in _TRIAL_FIELDS}
 
     @classmethod
     def from_json(cls, data: Mapping) -> Trial:
         return cls(**data)
+
+
+_TRIAL_FIELDS = tuple(f.name for f in fields(Trial))
 
 
 def all_ordered_pairs(conditions: Sequence[str]) -> list[tuple[str, str]]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import threading
 
 from sqlalchemy import func, select
@@ -50,6 +51,13 @@ def test_start_session_and_first_trial(client, open_study):
     for url in (trial["left"]["fap_url"], trial["right"]["csv_url"], trial["audio_url"]):
         media = client.get(url)
         assert media.status_code == 200 and len(media.content) > 0
+        again = client.get(url)  # from the process's cache now: the same bytes
+        assert again.content == media.content
+        etag = media.headers["etag"]
+        assert etag.strip('"') == hashlib.sha256(media.content).hexdigest()
+        cached = client.get(url, headers={"If-None-Match": etag})
+        assert (cached.status_code, cached.content) == (304, b"")
+    assert client.get(trial["audio_url"]).headers["content-type"] == "audio/wav"
 
 
 def test_ballots_are_idempotent_and_conflicts_refused(client, open_study, db):
@@ -208,3 +216,30 @@ def test_participant_target_and_slot_release(exp_client, stimuli, app, body_for)
     assert full.status_code == 409 and "all 1 participants" in full.json()["detail"]
     app.state.settings.session_slot_timeout_s = 0.0  # the first session is now abandoned
     assert start(exp_client, study).status_code == 201
+
+
+def test_participant_target_holds_when_participants_arrive_at_once(
+    exp_client, stimuli, body_for, db
+):
+    """Slots are counted under the study row's lock: 8 simultaneous starts, 3 seats."""
+    from backend.sessions.models import ParticipantSession
+
+    study = exp_client.post(
+        "/api/studies", json=body_for(stimuli, participant_target=3, slug="three-seats")
+    ).json()
+    exp_client.post(f"/api/studies/{study['id']}/publish")
+    codes: list[int] = []
+    barrier = threading.Barrier(8)
+
+    def arrive():
+        barrier.wait()
+        codes.append(start(exp_client, study).status_code)
+
+    threads = [threading.Thread(target=arrive) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(codes) == [201] * 3 + [409] * 5
+    ordinals = db.scalars(select(ParticipantSession.ordinal).order_by(ParticipantSession.ordinal))
+    assert list(ordinals) == [1, 2, 3]  # refused starts rolled their number back

@@ -270,6 +270,11 @@ def test_worker_runs_below_the_api_priority(tmp_path, database_url, spawn_worker
     settings = make_settings(tmp_path, database_url, redis=False, worker_nice=7)
     worker = spawn_worker(settings).wait_ready()
     assert _nice_of(worker.pid) == min(19, os.nice(0) + 7)
+    # it leads its own session (start_new_session), so its autogroup is lowered too
+    autogroup = f"/proc/{worker.pid}/autogroup"
+    if os.path.exists(autogroup):
+        with open(autogroup) as fh:
+            assert fh.read().split()[-1] == "7"
 
 
 @pytest.mark.parametrize("database_url", ["postgresql"], indirect=True)
