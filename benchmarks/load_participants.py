@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Load generator: simulated participants speaking the participant protocol.
 
-Each simulated participant starts a session, fetches each trial and its media (each distinct
-media URL once, as a browser cache would), posts a ballot per trial and completes. Ballots are
-retried on connection errors and 5xx with backoff, exactly as the browser's retry queue does;
-a ballot counts as acknowledged when the server answered 201 or 200. The run prints sessions
+Each simulated participant starts a session, fetches each trial and the media the participant
+page loads for it (each distinct URL once, as a browser cache would), posts a ballot per
+trial and completes. Ballots are retried on connection errors and 5xx with backoff, exactly
+as the browser's retry queue does; a ballot counts as acknowledged when the server answered
+201 or 200. The run prints sessions
 and ballots per second, p50/p95/p99 latency per endpoint and the errors, and returns the
 acknowledged ballots so a caller can check the database: every one stored exactly once.
 
@@ -77,21 +78,10 @@ class LoadResult:
 
 
 def _media_urls(trial: dict) -> list[str]:
-    """Every API URL inside a trial description (stimulus streams and the audio clip)."""
-    urls: list[str] = []
-
-    def walk(node) -> None:
-        if isinstance(node, dict):
-            for value in node.values():
-                walk(value)
-        elif isinstance(node, list):
-            for value in node:
-                walk(value)
-        elif isinstance(node, str) and node.startswith("/api/"):
-            urls.append(node)
-
-    walk(trial)
-    return urls
+    """The files the participant page loads for a trial (frontend/src/player/media.ts):
+    each head's FAP stream as CSV and the audio clip. (The ``.fap`` form is for other
+    tools; a browser never fetches it.)"""
+    return [trial["left"]["csv_url"], trial["right"]["csv_url"], trial["audio_url"]]
 
 
 async def _request(client, result, name, method, url, *, deadline, retry=True, **kwargs):
@@ -204,7 +194,13 @@ async def run_load(
     seed: int = 0,
     think_s: float = 0.0,
     id_prefix: str = "load",
+    arrival_s: float = 0.0,
 ) -> LoadResult:
+    """Run ``participants`` simulated participants, ``concurrency`` at a time.
+
+    ``arrival_s`` spreads their arrivals uniformly over that many seconds (0: all at the
+    same instant, a herd no real study sees; a panel's launch brings tens per second).
+    """
     parsed = urlparse(base_url)
     host = parsed.hostname or ""
     if host not in LOOPBACK and not host.startswith("127."):
@@ -216,6 +212,8 @@ async def run_load(
     try:
 
         async def one(i: int) -> None:
+            if arrival_s > 0:
+                await asyncio.sleep(arrival_s * i / participants)
             async with sem:
                 if time.monotonic() < deadline:
                     await _participant(
@@ -251,6 +249,9 @@ def main(argv: list[str] | None = None) -> int:
         default=0.0,
         help="mean pause before each answer, seconds (0: saturation)",
     )
+    parser.add_argument(
+        "--arrival-s", type=float, default=0.0, help="spread arrivals over this many seconds"
+    )
     args = parser.parse_args(argv)
     result = asyncio.run(
         run_load(
@@ -261,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
             time_limit_s=args.time_limit,
             seed=args.seed,
             think_s=args.think_s,
+            arrival_s=args.arrival_s,
         )
     )
     print(json.dumps(result.summary(), indent=2))

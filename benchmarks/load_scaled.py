@@ -152,6 +152,7 @@ def _phase(
     think_s,
     name,
     time_limit_s,
+    arrival_s,
 ) -> dict:
     churn = CaptureChurn(scaled.base_url, admin_token, capture_ids)
     churn.start()
@@ -167,6 +168,7 @@ def _phase(
             seed=len(name),
             think_s=think_s,
             id_prefix=name,
+            arrival_s=arrival_s,
         )
     )
     cpu1 = _cpu_split(scaled)
@@ -195,6 +197,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--participants", type=int, default=500)
     parser.add_argument(
         "--think-s", type=float, default=2.0, help="mean pause before each answer (0: saturation)"
+    )
+    parser.add_argument(
+        "--arrival-s",
+        type=float,
+        default=0.0,
+        help="participants arrive uniformly over this many seconds (0: all at once)",
     )
     parser.add_argument("--api-processes", type=int, default=2)
     parser.add_argument("--captures", type=int, default=3, help="synthetic captures to churn")
@@ -266,6 +274,7 @@ def main(argv: list[str] | None = None) -> int:
                 think_s=args.think_s,
                 name=f"w{workers}",
                 time_limit_s=args.time_limit,
+                arrival_s=args.arrival_s,
             )
             report["phases"] = phases
             print(
