@@ -32,7 +32,6 @@ import argparse
 import asyncio
 import os
 import random
-import secrets
 import statistics
 import subprocess
 import sys
@@ -119,11 +118,11 @@ def serve(args) -> int:
 def prepare(database_url: str, data_dir: Path) -> dict:
     """Migrate, then create an experimenter, stimuli and an open study (2 x 16 + checks)."""
     from backend.auth import service as auth_service
-    from backend.captures.models import Capture, Segment, Stimulus
     from backend.db import make_engine, make_sessionmaker
-    from backend.media import MediaStore, register
+    from backend.media import MediaStore
+    from backend.placeholders import add_placeholder_stimuli
     from backend.studies import service as study_service
-    from backend.studies.schemas import BlockIn, StudyCreate
+    from backend.studies.schemas import StudyCreate
     from migrations import runner
 
     runner.upgrade(database_url)
@@ -138,56 +137,16 @@ def prepare(database_url: str, data_dir: Path) -> dict:
             role="experimenter",
             cheap_hash=True,
         )
-
-        def media(data: bytes, kind: str):
-            return register(s, store.put_bytes(data), content_type=kind)
-
-        video = media(b"video" + secrets.token_bytes(8), "video/x-matroska")
-        cap = Capture(
+        placeholders = add_placeholder_stimuli(
+            s,
+            store,
+            n_segments=2,
+            conditions=CONDITIONS,
+            segment_frames=240,
+            segment_stride=300,
+            capture_frames=600,
             name="bench",
-            status="processed",
-            source="demo",
-            video_media_id=video.id,
-            width=640,
-            height=480,
-            n_frames=600,
-            fps=30.0,
-            duration_s=20.0,
-            codec="ffv1",
         )
-        s.add(cap)
-        s.flush()
-        blocks = []
-        for k in range(2):
-            seg = Segment(
-                capture_id=cap.id,
-                label=f"S{k + 1}",
-                start_s=10.0 * k,
-                end_s=10.0 * k + 8,
-                start_frame=300 * k,
-                n_frames=240,
-            )
-            s.add(seg)
-            s.flush()
-            audio = media(b"RIFF" + secrets.token_bytes(16), "audio/wav")
-            ids = {}
-            for cond in CONDITIONS:
-                fap = media(f"{cond}{k}".encode() + secrets.token_bytes(8), "text/plain")
-                stim = Stimulus(
-                    segment_id=seg.id,
-                    condition=cond,
-                    variant="default",
-                    params={},
-                    fap_media_id=fap.id,
-                    csv_media_id=fap.id,
-                    audio_media_id=audio.id,
-                    n_frames=240,
-                    fps=30.0,
-                )
-                s.add(stim)
-                s.flush()
-                ids[cond] = stim.id
-            blocks.append(BlockIn(label=f"S{k + 1}", segment_id=seg.id, stimuli=ids))
         s.commit()
         study = study_service.create_study(
             session=s,
@@ -195,7 +154,7 @@ def prepare(database_url: str, data_dir: Path) -> dict:
             study_in=StudyCreate(
                 title="bench",
                 slug="bench-study",
-                blocks=blocks,
+                blocks=placeholders.blocks(),
                 practice_trials=2,
                 attention_checks=1,
             ),

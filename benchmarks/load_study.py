@@ -16,8 +16,12 @@ import wave
 from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from backend.placeholders import FileContents
 
 CONDITIONS = ("NO_PROSODY", "RANDOM", "SPEECH_DRIVEN", "GROUND_TRUTH")
 SEGMENT_FRAMES = 60  # 2 s at 30 fps: small files, the server's path is what is measured
@@ -59,6 +63,29 @@ def _fap_text(*, condition: str, n_frames: int, seed: int) -> bytes:
     return ("\n".join(rows) + "\n").encode()
 
 
+def _load_files(*, seed: int, tag: str) -> FileContents:
+    """The contents of a load study's files, which the load tests fetch and parse.
+
+    A 2 s WAV per segment and FAP text per stimulus, seeded by ``seed``, the segment and the
+    condition; the CSV is FAP text after a header naming the condition and the study's
+    ``tag``. Only the video is random bytes (nobody reads it).
+    """
+
+    def files(kind: str, condition: str | None, segment: int | None) -> bytes:
+        if kind == "video":
+            return b"\x1a\x45\xdf\xa3 synthetic " + secrets.token_bytes(16)
+        if kind == "audio":
+            return _wav_bytes(seconds=2.0, sr_hz=16000, seed=seed * 100 + segment)
+        s = seed * 1000 + segment * 10 + CONDITIONS.index(condition)
+        if kind == "fap":
+            return _fap_text(condition=condition, n_frames=SEGMENT_FRAMES, seed=s)
+        return f"frame,{condition},{tag}\n".encode() + _fap_text(
+            condition=condition, n_frames=10, seed=s
+        )
+
+    return files
+
+
 def build_study(
     *,
     database_url: str,
@@ -75,21 +102,17 @@ def build_study(
     bearer tokens of the admin and the experimenter.
     """
     from backend.auth import service as auth_service
-    from backend.captures.models import Capture, Segment, Stimulus
     from backend.db import make_engine, make_sessionmaker
-    from backend.media import MediaStore, register
+    from backend.media import MediaStore
+    from backend.placeholders import add_placeholder_stimuli
     from backend.studies import service as study_service
-    from backend.studies.schemas import BlockIn, StudyCreate
+    from backend.studies.schemas import StudyCreate
 
     store = MediaStore(media_dir)
     engine = make_engine(database_url)
     tag = secrets.token_hex(3)
     try:
         with make_sessionmaker(engine)() as db:
-
-            def media(data: bytes, content_type: str):
-                return register(db, store.put_bytes(data), content_type=content_type)
-
             admin = auth_service.create_user(
                 session=db,
                 email=f"admin-{tag}@load.test",
@@ -110,65 +133,17 @@ def build_study(
                     session=db, user=user, kind="api", name="load", lifetime=timedelta(days=1)
                 )
                 tokens[user.role] = raw
-            video = media(
-                b"\x1a\x45\xdf\xa3 synthetic " + secrets.token_bytes(16), "video/x-matroska"
-            )
-            n_total = SEGMENT_FRAMES * (n_segments + 1)
-            capture = Capture(
+            placeholders = add_placeholder_stimuli(
+                db,
+                store,
+                n_segments=n_segments,
+                conditions=CONDITIONS,
+                segment_frames=SEGMENT_FRAMES,
                 name=f"load capture {tag}",
-                status="processed",
                 source="upload",
-                video_media_id=video.id,
-                width=640,
-                height=480,
-                n_frames=n_total,
-                fps=30.0,
-                duration_s=n_total / 30.0,
-                codec="ffv1",
+                variant="plain",
+                files=_load_files(seed=seed, tag=tag),
             )
-            db.add(capture)
-            db.flush()
-            blocks = []
-            for k in range(n_segments):
-                segment = Segment(
-                    capture_id=capture.id,
-                    label=f"S{k + 1}",
-                    start_s=2.0 * k,
-                    end_s=2.0 * k + 2.0,
-                    start_frame=SEGMENT_FRAMES * k,
-                    n_frames=SEGMENT_FRAMES,
-                )
-                db.add(segment)
-                db.flush()
-                audio = media(
-                    _wav_bytes(seconds=2.0, sr_hz=16000, seed=seed * 100 + k), "audio/wav"
-                )
-                ids = {}
-                for c, cond in enumerate(CONDITIONS):
-                    s = seed * 1000 + k * 10 + c
-                    fap = media(
-                        _fap_text(condition=cond, n_frames=SEGMENT_FRAMES, seed=s), "text/plain"
-                    )
-                    csv = media(
-                        f"frame,{cond},{tag}\n".encode()
-                        + _fap_text(condition=cond, n_frames=10, seed=s),
-                        "text/csv",
-                    )
-                    stim = Stimulus(
-                        segment_id=segment.id,
-                        condition=cond,
-                        variant="plain",
-                        params={},
-                        fap_media_id=fap.id,
-                        csv_media_id=csv.id,
-                        audio_media_id=audio.id,
-                        n_frames=SEGMENT_FRAMES,
-                        fps=30.0,
-                    )
-                    db.add(stim)
-                    db.flush()
-                    ids[cond] = stim.id
-                blocks.append(BlockIn(label=f"S{k + 1}", segment_id=segment.id, stimuli=ids))
             db.commit()
             study = study_service.create_study(
                 session=db,
@@ -176,7 +151,7 @@ def build_study(
                 study_in=StudyCreate(
                     title=f"Load study {slug}",
                     slug=slug,
-                    blocks=blocks,
+                    blocks=placeholders.blocks(),
                     practice_trials=practice_trials,
                     attention_checks=attention_checks,
                     completion_code="LOAD-DONE",
@@ -187,7 +162,7 @@ def build_study(
                 slug=study.slug,
                 study_id=study.id,
                 trials_per_session=study_service.trials_per_session(study),
-                capture_id=capture.id,
+                capture_id=placeholders.capture_id,
                 admin_email=admin.email,
                 experimenter_email=owner.email,
                 password=PASSWORD,

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import os
 import secrets
+import sys
 import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
@@ -21,11 +22,17 @@ from sqlalchemy.engine import make_url
 
 from backend.app import create_app
 from backend.auth import service as auth_service
-from backend.captures.models import Capture, Segment, Stimulus
 from backend.db import Base
-from backend.media import MediaStore, register
+from backend.media import MediaStore
+from backend.placeholders import PlaceholderStimuli, add_placeholder_stimuli
 from backend.settings import Settings
 from migrations import runner as migrations
+
+# The repository root, for modules shared by several test directories (tests/*.py, imported
+# as ``tests.<name>``), as tests/load and tests/security do.
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
 
 PG_SERVER_URL = os.environ.get(
     "VISPRO_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
@@ -137,68 +144,23 @@ def exp_client(client, experimenter) -> TestClient:
     return client
 
 
-@dataclass
-class DemoStimuli:
-    capture_id: int
-    segments: list[tuple[int, dict[str, int]]]  # (segment id, {condition: stimulus id})
+# (capture id, [(segment id, {condition: stimulus id})])
+DemoStimuli = PlaceholderStimuli
 
 
 def make_stimuli(db, settings, *, n_segments: int = 2, conditions=CONDITIONS) -> DemoStimuli:
-    """Segments with one stimulus per condition, each with real (small) files in the store."""
-    store = MediaStore(settings.media_dir)
-
-    def media(data: bytes, content_type: str):
-        return register(db, store.put_bytes(data), content_type=content_type)
-
-    video = media(b"video-" + secrets.token_bytes(8), "video/x-matroska")
-    capture = Capture(
+    """Segments of 8 s every 10 s, one stimulus per condition, small random files in the store."""
+    stimuli = add_placeholder_stimuli(
+        db,
+        MediaStore(settings.media_dir),
+        n_segments=n_segments,
+        conditions=conditions,
+        segment_frames=240,
+        segment_stride=300,
         name="synthetic",
-        status="processed",
-        source="demo",
-        video_media_id=video.id,
-        width=640,
-        height=480,
-        n_frames=900,
-        fps=30.0,
-        duration_s=30.0,
-        codec="ffv1",
     )
-    db.add(capture)
-    db.flush()
-    out = []
-    for k in range(n_segments):
-        segment = Segment(
-            capture_id=capture.id,
-            label=f"S{k + 1}",
-            start_s=10.0 * k,
-            end_s=10.0 * k + 8.0,
-            start_frame=300 * k,
-            n_frames=240,
-        )
-        db.add(segment)
-        db.flush()
-        audio = media(b"RIFF" + secrets.token_bytes(32), "audio/wav")
-        ids = {}
-        for cond in conditions:
-            fap = media(f"fap {cond} {k} {secrets.token_hex(4)}".encode(), "text/plain")
-            csv = media(f"frame,{cond}\n0,{k}\n".encode() + secrets.token_bytes(4), "text/csv")
-            stim = Stimulus(
-                segment_id=segment.id,
-                condition=cond,
-                variant="default",
-                params={},
-                fap_media_id=fap.id,
-                csv_media_id=csv.id,
-                audio_media_id=audio.id,
-                n_frames=240,
-                fps=30.0,
-            )
-            db.add(stim)
-            db.flush()
-            ids[cond] = stim.id
-        out.append((segment.id, ids))
     db.commit()
-    return DemoStimuli(capture.id, out)
+    return stimuli
 
 
 def study_body(stimuli: DemoStimuli, **overrides) -> dict:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import schemathesis
 from conftest import login, make_user
 from fastapi.testclient import TestClient
-from hypothesis import HealthCheck, given, settings
+
+from tests.schemathesis_setup import run_cases
 
 MAX_EXAMPLES = 3
 
@@ -25,27 +26,15 @@ def test_no_server_errors(app, db, stimuli, body_for):
     schema = schemathesis.openapi.from_asgi("/api/openapi.json", app)
     headers = {"Authorization": f"Bearer {token}"}
     failures: list[str] = []
-    n_ops = 0
-    for result in schema.get_all_operations():
-        operation = result.ok()
-        n_ops += 1
 
-        @given(case=operation.as_strategy())
-        @settings(
-            max_examples=MAX_EXAMPLES,
-            deadline=None,
-            derandomize=True,
-            database=None,
-            suppress_health_check=list(HealthCheck),
-        )
-        def run(case):
-            response = case.call(headers=headers)
-            if response.status_code >= 500:
-                failures.append(
-                    f"{case.method} {case.formatted_path} -> "
-                    f"{response.status_code}: {response.text[:200]}"
-                )
+    def check(case):
+        response = case.call(headers=headers)
+        if response.status_code >= 500:
+            failures.append(
+                f"{case.method} {case.formatted_path} -> "
+                f"{response.status_code}: {response.text[:200]}"
+            )
 
-        run()
+    n_ops = run_cases(schema, check, max_examples=MAX_EXAMPLES)
     assert n_ops >= 20
     assert failures == []

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import httpx
 import schemathesis
-from hypothesis import HealthCheck, given, settings
 from schemathesis import checks
+
+from tests.schemathesis_setup import run_cases
 
 MAX_EXAMPLES = 4
 CHECKS = [
@@ -28,35 +29,26 @@ def test_schemathesis_against_the_live_scaled_set_up(shared_deployment):
     schema = schemathesis.openapi.from_url(f"{dep.base_url}/api/openapi.json")
     headers = {"Authorization": f"Bearer {dep.study.admin_token}"}
     failures: list[str] = []
-    n_ops = n_cases = 0
-    for result in schema.get_all_operations():
-        operation = result.ok()
-        if operation.method.upper() == "POST" and operation.path == "/api/auth/logout":
-            continue  # it would revoke the token every other case uses
-        n_ops += 1
+    n_cases = 0
 
-        @given(case=operation.as_strategy())
-        @settings(
-            max_examples=MAX_EXAMPLES,
-            deadline=None,
-            derandomize=True,
-            database=None,
-            suppress_health_check=list(HealthCheck),
-        )
-        def run(case):
-            nonlocal n_cases
-            n_cases += 1
-            response = case.call(base_url=dep.base_url, headers=headers, timeout=30)
-            try:
-                case.validate_response(response, checks=CHECKS, headers=headers)
-            except Exception as exc:  # noqa: BLE001 - collect, report all at the end
-                failures.append(
-                    f"{case.method} {case.operation.path} -> "
-                    f"{response.status_code}: {response.text[:160]} | "
-                    f"{str(exc).splitlines()[0][:100]}"
-                )
+    def check(case):
+        nonlocal n_cases
+        n_cases += 1
+        response = case.call(base_url=dep.base_url, headers=headers, timeout=30)
+        try:
+            case.validate_response(response, checks=CHECKS, headers=headers)
+        except Exception as exc:  # noqa: BLE001 - collect, report all at the end
+            failures.append(
+                f"{case.method} {case.operation.path} -> "
+                f"{response.status_code}: {response.text[:160]} | "
+                f"{str(exc).splitlines()[0][:100]}"
+            )
 
-        run()
+    def revokes_the_token(operation) -> bool:
+        # POST /api/auth/logout would revoke the token every other case uses
+        return operation.method.upper() == "POST" and operation.path == "/api/auth/logout"
+
+    n_ops = run_cases(schema, check, max_examples=MAX_EXAMPLES, skip=revokes_the_token)
     assert n_ops >= 40
     assert n_cases >= 2 * n_ops
     assert failures == [], "\n".join(failures[:40])

@@ -30,9 +30,10 @@ import pytest
 from fastapi.routing import APIRoute, _IncludedRouter
 
 from backend.auth import service as auth_service
-from backend.captures.models import Capture, Segment, Stimulus
+from backend.captures.models import Segment, Stimulus
 from backend.jobs import service as jobs_service
-from backend.media import MediaStore, register
+from backend.media import MediaStore
+from backend.placeholders import add_placeholder_stimuli
 from backend.studies import service as study_service
 from backend.studies.schemas import StudyCreate
 
@@ -189,26 +190,20 @@ class Targets:
             return study.id
 
     def _throwaway_capture(self) -> int:
+        """A processed 3 s capture of its own (no segments), for the routes that delete it."""
         with self.w.db() as db:
-            store = MediaStore(self.w.settings.media_dir)
-            media = register(
-                db, store.put_bytes(secrets.token_bytes(32)), content_type="video/x-matroska"
-            )
-            capture = Capture(
+            capture = add_placeholder_stimuli(
+                db,
+                MediaStore(self.w.settings.media_dir),
+                n_segments=0,
+                conditions=(),
+                segment_frames=90,
+                capture_frames=90,
                 name="throwaway",
-                status="processed",
                 source="upload",
-                video_media_id=media.id,
-                width=640,
-                height=480,
-                n_frames=90,
-                fps=30.0,
-                duration_s=3.0,
-                codec="ffv1",
             )
-            db.add(capture)
             db.commit()
-            return capture.id
+            return capture.capture_id
 
     def _throwaway_segment(self) -> int:
         with self.w.db() as db:
