@@ -45,7 +45,7 @@ services:
   api:
     build: .
     environment: *vispro-env
-    command: ["uvicorn", "backend.app:create_app", "--factory", "--host", "0.0.0.0",
+    command: ["uvicorn", "backend.app:create_server_app", "--factory", "--host", "0.0.0.0",
               "--port", "8000", "--workers", "${VISPRO_API_PROCESSES:-2}", "--proxy-headers"]
     ports:
       - "8000:8000"

@@ -6,6 +6,7 @@ so several apps (tests, instances on other data directories) live side by side.
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 from fastapi import FastAPI
@@ -94,6 +95,27 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
 
     _mount_frontend(app, frontend_dist or FRONTEND_DIST)
     return app
+
+
+def create_server_app() -> FastAPI:
+    """``create_app()`` for a server process: ``uvicorn backend.app:create_server_app
+    --factory`` (docker-compose.yml, scripts/scaled.py); ``vispro serve`` does the same."""
+    app = create_app()
+    freeze_startup_objects()
+    return app
+
+
+def freeze_startup_objects() -> None:
+    """Move every object alive now (the app, its routes, numpy, scipy, SQLAlchemy's
+    metadata: about 180,000) out of reach of the cyclic garbage collector.
+
+    A full collection scanned them all, about 50 ms with every thread stopped, once every
+    few hundred requests: that pause was the p99 of a ballot at low load (docs/
+    architecture.md, "Measured"). They live as long as the process anyway. Only for server
+    processes: a test process that builds many apps would keep each one's garbage.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 # Sync routes run on anyio's threadpool of 40 threads, so at most ~40 requests of a process

@@ -83,7 +83,8 @@ def bare_insert(body: BareIn, request: Request) -> dict:
 
 
 def build_server_app(database_url: str, data_dir: str):
-    """The real app plus ``POST /bench/bare``: one insert, same stack."""
+    """The real app plus ``POST /bench/bare`` (one insert, same stack), wrapped in a
+    :class:`ServerTimer`."""
     from backend.app import create_app
     from backend.settings import Settings
 
@@ -98,16 +99,51 @@ def build_server_app(database_url: str, data_dir: str):
         )
     )
     app.add_api_route("/bench/bare", bare_insert, methods=["POST"], status_code=201)
+    timer = ServerTimer(app)
+    app.add_api_route("/bench/timings", timer.take, methods=["POST"])
 
     # the catch-all SPA route was added first; move ours ahead of it
-    app.router.routes.insert(0, app.router.routes.pop())
-    return app
+    for _ in range(2):
+        app.router.routes.insert(0, app.router.routes.pop())
+    return timer
+
+
+class ServerTimer:
+    """ASGI wrapper timing each request inside the server (first byte in to last byte
+    out); ``POST /bench/timings`` returns the percentiles since the last call and resets.
+    Beside the client's figures it tells the server's share of a latency from the
+    machine's (scheduling, loopback, the client's own loop)."""
+
+    def __init__(self, app) -> None:
+        self.app, self.durations = app, []
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http" or scope["path"] == "/bench/timings":
+            return await self.app(scope, receive, send)
+        t0 = time.perf_counter()
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            self.durations.append(time.perf_counter() - t0)
+
+    def take(self) -> dict:
+        got, self.durations = self.durations, []
+        if not got:
+            return {"n": 0}
+        return {
+            "n": len(got),
+            "p50_ms": 1000 * statistics.median(got),
+            "p99_ms": 1000 * _percentile(got, 99),
+        }
 
 
 def serve(args) -> int:
     import uvicorn
 
+    from backend.app import freeze_startup_objects
+
     app = build_server_app(args.serve, args.data_dir)
+    freeze_startup_objects()  # as the real server entry points do
     uvicorn.run(app, host="127.0.0.1", port=args.port, log_level="warning", access_log=False)
     return 0
 
@@ -183,6 +219,8 @@ class Phase:
     statuses: dict[int, int] = field(default_factory=dict)
     seconds: float = 0.0
     cpu_s: dict[str, float] = field(default_factory=dict)
+    client_lag_p99_ms: float = 0.0
+    server_side: dict = field(default_factory=dict)
 
     def row(self) -> dict:
         n = len(self.latencies)
@@ -195,6 +233,8 @@ class Phase:
             "p95_ms": 1000 * _percentile(self.latencies, 95),
             "p99_ms": 1000 * _percentile(self.latencies, 99),
             "statuses": self.statuses,
+            "client_lag_p99_ms": self.client_lag_p99_ms,
+            "server_side": self.server_side,
             **{f"{k}_cpu_ms": 1000 * v / n for k, v in self.cpu_s.items()},
         }
 
@@ -216,12 +256,30 @@ async def _run_phase(phase: Phase, base: str, jobs, *, timeout_s: float, server_
         phase.statuses[resp.status_code] = phase.statuses.get(resp.status_code, 0) + 1
         return resp
 
+    lags: list[float] = []
+    stop = asyncio.Event()
+
+    async def probe():
+        """How late the client's own event loop wakes up: a floor under every latency."""
+        while not stop.is_set():
+            t = time.perf_counter()
+            await asyncio.sleep(0.005)
+            lags.append(time.perf_counter() - t - 0.005)
+
+    control = HttpPool(host, int(port), max_connections=1)
+    await control.request("POST", "/bench/timings")  # forget the set-up's requests
     t0, c0 = time.perf_counter(), time.process_time()
     s0, d0 = process_cpu_s(server_pid), postgres_cpu_s()
+    prober = asyncio.create_task(probe())
     try:
         await asyncio.wait_for(asyncio.gather(*(job(timed) for job in jobs)), timeout_s)
     finally:
+        stop.set()
+        await prober
         await pool.aclose()
+    phase.client_lag_p99_ms = 1000 * _percentile(lags, 99) if lags else 0.0
+    phase.server_side = (await control.request("POST", "/bench/timings")).json()
+    await control.aclose()
     phase.seconds = time.perf_counter() - t0
     phase.cpu_s = {
         "client": time.process_time() - c0,
@@ -439,7 +497,9 @@ def main(argv: list[str] | None = None) -> int:
             f"p99 {row['p99_ms']:7.1f} ms\n"
             f"  {'':<20} CPU ms per request: server {row['server_cpu_ms']:.2f}, "
             f"PostgreSQL {row['db_cpu_ms']:.2f}, client {row['client_cpu_ms']:.2f}; "
-            f"statuses {row['statuses']}"
+            f"client loop lag p99 {row['client_lag_p99_ms']:.1f} ms; statuses {row['statuses']}\n"
+            f"  {'':<20} inside the server: p50 {row['server_side'].get('p50_ms', 0):.1f} ms, "
+            f"p99 {row['server_side'].get('p99_ms', 0):.1f} ms"
         )
     closed, closed_bare, paced, paced_bare = rows
     print(

@@ -130,7 +130,7 @@ class Scaled:
         return self._spawn(
             [
                 str(VENV_BIN / "uvicorn"),
-                "backend.app:create_app",
+                "backend.app:create_server_app",
                 "--factory",
                 "--host",
                 "127.0.0.1",

@@ -68,7 +68,7 @@ def cmd_migrate(args) -> int:
 def cmd_serve(args) -> int:
     import uvicorn
 
-    from backend.app import create_app
+    from backend.app import create_app, freeze_startup_objects
 
     _log_setup()
     settings = _settings(args)
@@ -80,6 +80,7 @@ def cmd_serve(args) -> int:
         handle = start_embedded_worker(settings)
     try:
         app = create_app(settings)
+        freeze_startup_objects()
         print(
             f"vispro: serving on http://{args.host}:{args.port} (data: {settings.data_dir})",
             flush=True,
