@@ -42,9 +42,6 @@ class Settings(BaseSettings):
     worker_nice: int = Field(default=10, ge=0, le=19)
     # participant sessions
     session_slot_timeout_s: float = 2 * 3600.0  # abandoned sessions release their slot
-    # worker threads per API process that may start sessions at once (backend/sessions/
-    # router.py): a crowd of new participants cannot take the threads ballots need
-    session_start_threads: int = Field(default=4, ge=1, le=64)
     # each API process keeps the bytes of recently served stimulus files (backend/media.py)
     media_cache_mb: int = Field(default=128, ge=0, le=65536)
     rate_limits_enabled: bool = True  # backend/ratelimit.py; load tests may turn them off

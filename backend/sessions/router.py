@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import asyncio
 from typing import Annotated, Literal
 
-import anyio
 from fastapi import APIRouter, Body, Path, Request, Response
 from fastapi.responses import FileResponse
 
+from backend.db import SessionDep
 from backend.errors import NotFound
 from backend.media import MediaStore
 from backend.ratelimit import BALLOTS, SESSIONS, limit
@@ -68,48 +67,25 @@ Token = Annotated[str, Path(pattern=TOKEN_PATTERN)]
     status_code=201,
     responses={200: {"model": SessionOut, "description": "resumed"}},
 )
-async def start_session(
+def start_session(
     slug: Annotated[str, Path(max_length=64)],
     request: Request,
     response: Response,
+    session: SessionDep,
     body: Annotated[SessionStart | None, Body()] = None,
 ) -> SessionOut:
-    """A new session, or the external id's existing one.
-
-    Session starts of one study queue on its row (its participant counter), so a crowd
-    arriving at once (a panel's launch) would hold every worker thread of the process
-    waiting for that lock while ballots and trials of participants already in the study
-    wait for a thread. At most ``settings.session_start_threads`` of them run at a time;
-    the rest wait in the event loop, holding nothing.
-    """
-    external_id = body.external_id if body else None
-
-    def start() -> tuple[service.SessionView, bool]:
-        limit(request, SESSIONS)  # may ask Redis: never on the event loop
-        with request.app.state.sessionmaker() as session:
-            ps, _study, resumed = service.start_session(
-                session=session,
-                slug=slug,
-                external_id=external_id,
-                slot_timeout_s=request.app.state.settings.session_slot_timeout_s,
-            )
-            return service.load_view(session.connection(), ps.token), resumed
-
-    view, resumed = await anyio.to_thread.run_sync(start, limiter=_start_limiter(request))
+    limit(request, SESSIONS)
+    ps, _study, resumed = service.start_session(
+        session=session,
+        slug=slug,
+        external_id=body.external_id if body else None,
+        slot_timeout_s=request.app.state.settings.session_slot_timeout_s,
+    )
     if resumed:
         response.status_code = 200
+    view = service.load_view(session.connection(), ps.token)
+    session.close()  # give the connection back on this thread (see backend/db.py)
     return _session_out(view, resumed=resumed)
-
-
-def _start_limiter(request: Request) -> anyio.CapacityLimiter:
-    """The app's limiter of concurrent session starts, made in the loop that serves it."""
-    state = request.app.state
-    loop = asyncio.get_running_loop()
-    held = getattr(state, "session_start_limiter", None)
-    if held is None or held[0] is not loop:
-        held = (loop, anyio.CapacityLimiter(state.settings.session_start_threads))
-        state.session_start_limiter = held
-    return held[1]
 
 
 @router.get("/sessions/{token}", response_model=SessionOut)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import threading
-import time
 
 from sqlalchemy import func, select
 
@@ -244,42 +243,3 @@ def test_participant_target_holds_when_participants_arrive_at_once(
     assert sorted(codes) == [201] * 3 + [409] * 5
     ordinals = db.scalars(select(ParticipantSession.ordinal).order_by(ParticipantSession.ordinal))
     assert list(ordinals) == [1, 2, 3]  # refused starts rolled their number back
-
-
-def test_session_starts_run_a_few_at_a_time(client, open_study, app, monkeypatch):
-    """A crowd of new participants takes at most ``session_start_threads`` worker threads;
-    the others wait their turn and all get their session."""
-    from backend.sessions import service
-
-    app.state.settings.session_start_threads = 2
-    app.state.session_start_limiter = None  # made afresh with the new size
-    running, most = [0], [0]
-    lock = threading.Lock()
-    real = service.start_session
-
-    def counted(**kwargs):
-        with lock:
-            running[0] += 1
-            most[0] = max(most[0], running[0])
-        try:
-            time.sleep(0.05)  # long enough for the others to pile up
-            return real(**kwargs)
-        finally:
-            with lock:
-                running[0] -= 1
-
-    monkeypatch.setattr(service, "start_session", counted)
-    codes: list[int] = []
-    barrier = threading.Barrier(6)
-
-    def arrive():
-        barrier.wait()
-        codes.append(start(client, open_study).status_code)
-
-    threads = [threading.Thread(target=arrive) for _ in range(6)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert codes == [201] * 6
-    assert most[0] == 2
