@@ -189,9 +189,9 @@ class SessionView:
     def completed(self) -> bool:
         return self.status == "completed"
 
-    def next_trial_index(self, answered: frozenset[int] | None = None) -> int | None:
-        done = self.answered if answered is None else answered
-        return next((i for i in range(self.trial_count) if i not in done), None)
+    def next_trial_index(self) -> int | None:
+        """The first trial without an answer (None: every trial has one)."""
+        return next((i for i in range(self.trial_count) if i not in self.answered), None)
 
     def trial(self, index: int) -> ordering.Trial:
         if not 0 <= index < self.trial_count:
@@ -199,11 +199,6 @@ class SessionView:
                 f"trial {index} does not exist; this session has trials 0 to {self.trial_count - 1}"
             )
         return ordering.Trial.from_json(self.trials[index])
-
-    def stimulus_ids(self) -> set[int]:
-        return {t["left_stimulus_id"] for t in self.trials} | {
-            t["right_stimulus_id"] for t in self.trials
-        }
 
 
 def _parse_answered(value) -> frozenset[int]:
