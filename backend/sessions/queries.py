@@ -112,11 +112,49 @@ def _count_answer(session_id):
 
 @cache
 def store_ballot_once():
-    """PostgreSQL: the ballot insert as a data-modifying CTE feeding the counter's UPDATE,
-    one atomic statement; returns the new count, or no row when the ballot was already
-    there. Parameters: :data:`BALLOT_COLUMNS` and ``now``."""
-    inserted = _insert_ballot("postgresql").cte("inserted")
-    return _count_answer(select(inserted.c.session_id).scalar_subquery())
+    """PostgreSQL: a whole ballot in one statement, so one round trip.
+
+    Session ``:session_id`` and its study's status are read (CTE ``target``); the ballot is
+    inserted only if the study is open (``INSERT ... SELECT ... WHERE``, ``ON CONFLICT DO
+    NOTHING``); the session's answered counter is raised only if it was (a CTE fed by the
+    insert's ``RETURNING``), so row and counter change together or not at all, in autocommit.
+    One row comes back, or none when the session no longer exists: the study's status, the
+    new count (NULL: nothing inserted), the answered trial indices and the stored choice of
+    this trial, both as they were before the statement (its CTEs share one snapshot).
+    Parameters: :data:`BALLOT_COLUMNS` and ``now``.
+    """
+    target = (
+        select(SESSIONS.c.id, STUDIES.c.status)
+        .select_from(_SESSION_AND_STUDY)
+        .where(SESSIONS.c.id == bindparam("session_id"))
+        .cte("target")
+    )
+    # typed placeholders: the psycopg dialect renders each as ``%(name)s::TYPE``, which a
+    # SELECT list needs (untyped, a string would be text, not assignable to the json column)
+    values = (
+        select(*(bindparam(n, type_=BALLOTS.c[n].type) for n in BALLOT_COLUMNS))
+        .select_from(target)
+        .where(target.c.status == "open")
+    )
+    inserted = (
+        postgresql.insert(BALLOTS)
+        .from_select(BALLOT_COLUMNS, values)
+        .on_conflict_do_nothing(index_elements=["session_id", "trial_index"])
+        .returning(BALLOTS.c.session_id)
+        .cte("inserted")
+    )
+    counted = _count_answer(select(inserted.c.session_id).scalar_subquery()).cte("counted")
+    this_session = BALLOTS.c.session_id == bindparam("session_id")
+    answered_before = select(func.array_agg(BALLOTS.c.trial_index)).where(this_session)
+    choice_before = select(BALLOTS.c.choice).where(
+        this_session, BALLOTS.c.trial_index == bindparam("trial_index")
+    )
+    return select(
+        target.c.status,
+        select(counted.c.answered).scalar_subquery(),
+        answered_before.scalar_subquery(),
+        choice_before.scalar_subquery(),
+    ).select_from(target)
 
 
 @cache

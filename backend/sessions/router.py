@@ -135,14 +135,13 @@ def post_ballot(token: Token, body: BallotIn, request: Request, response: Respon
     result = service.store_ballot(request.app.state.engine, token, body)
     if not result.stored:
         response.status_code = 200
-    view = result.session
     return BallotOut(
         trial_index=body.trial_index,
         choice=result.choice,
         stored=result.stored,
-        answered=len(view.answered),
-        trial_count=view.trial_count,
-        next_trial_index=view.next_trial_index(),
+        answered=len(result.answered),
+        trial_count=result.trial_count,
+        next_trial_index=result.next_trial_index(),
     )
 
 

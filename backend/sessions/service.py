@@ -9,9 +9,11 @@ answers "already stored" (same choice) or :class:`BallotConflict` (different cho
 from __future__ import annotations
 
 import secrets
+import threading
 from collections import Counter
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from datetime import timedelta
+from typing import NamedTuple
 
 from sqlalchemy import Connection, Engine, func, select, update
 from sqlalchemy.exc import IntegrityError
@@ -96,6 +98,16 @@ def _by_external_id(session: Session, study: Study, external_id: str):
     )
 
 
+def _increment_counter(study_id: int):
+    """The study's participant counter plus one, returning the new value."""
+    return (
+        update(Study)
+        .where(Study.id == study_id)
+        .values(session_counter=Study.session_counter + 1)
+        .returning(Study.session_counter)
+    )
+
+
 def start_session(
     *, session: Session, slug: str, external_id: str | None, slot_timeout_s: float
 ) -> tuple[ParticipantSession, Study, bool]:
@@ -112,23 +124,28 @@ def start_session(
     if study.status != "open":
         raise StudyNotOpen(f"study {slug!r} is closed and takes no new participants")
     design = _published_design(study)
-    # An atomic increment numbers the participants without a race; its row lock (the
-    # database lock on SQLite) lasts until the commit below, so the slots are counted and
-    # the target checked with no other session start in between: the target is exact
-    # (a refusal rolls the increment back).
-    ordinal = session.execute(
-        update(Study)
-        .where(Study.id == study.id)
-        .values(session_counter=Study.session_counter + 1)
-        .returning(Study.session_counter)
-    ).scalar_one()
-    counts = _live_counts(session=session, study=study, slot_timeout_s=slot_timeout_s)
     target = study.participant_target
-    if target is not None and counts.total() >= target:
-        session.rollback()
-        raise StudyFull(
-            f"study {slug!r} has all {target} participants it needs; thank you for your interest"
-        )
+    if target is None:
+        # No target to hold: the participant's number is committed at once (its row lock
+        # lasts that transaction only), so a crowd of arrivals does not queue on the study's
+        # row while each builds its trials. Arrivals counted at the same moment see the same
+        # fill; choose_group's round-robin tie-break spreads them. A start that fails after
+        # this leaves a gap in the numbers, which only seed the orders.
+        ordinal = session.execute(_increment_counter(study.id)).scalar_one()
+        session.commit()
+        counts = _live_counts(session=session, study=study, slot_timeout_s=slot_timeout_s)
+    else:
+        # The increment's row lock (the database lock on SQLite) lasts until the commit
+        # below, so the slots are counted and the target checked with no other session start
+        # in between: the target is exact (a refusal rolls the increment back).
+        ordinal = session.execute(_increment_counter(study.id)).scalar_one()
+        counts = _live_counts(session=session, study=study, slot_timeout_s=slot_timeout_s)
+        if counts.total() >= target:
+            session.rollback()
+            raise StudyFull(
+                f"study {slug!r} has all {target} participants it needs; thank you for your "
+                "interest"
+            )
     group = choose_group(counts, n_groups=ordering.group_count(len(design.blocks)), ordinal=ordinal)
     seed = ordering.session_seed(study.seed, ordinal)
     trials = ordering.build_trials(design, seed=seed, group=group)
@@ -190,8 +207,7 @@ class SessionView:
         return self.status == "completed"
 
     def next_trial_index(self) -> int | None:
-        """The first trial without an answer (None: every trial has one)."""
-        return next((i for i in range(self.trial_count) if i not in self.answered), None)
+        return first_unanswered(self.trial_count, self.answered)
 
     def trial(self, index: int) -> ordering.Trial:
         if not 0 <= index < self.trial_count:
@@ -199,6 +215,11 @@ class SessionView:
                 f"trial {index} does not exist; this session has trials 0 to {self.trial_count - 1}"
             )
         return ordering.Trial.from_json(self.trials[index])
+
+
+def first_unanswered(trial_count: int, answered: frozenset[int]) -> int | None:
+    """The first trial without an answer (None: every trial has one)."""
+    return next((i for i in range(trial_count) if i not in answered), None)
 
 
 def _parse_answered(value) -> frozenset[int]:
@@ -216,7 +237,9 @@ def load_view(conn: Connection, token: str) -> SessionView:
     if row is None:
         raise NotFound("no participant session with this token")
     *fields, answered = row
-    return SessionView(*fields, answered=_parse_answered(answered))
+    view = SessionView(*fields, answered=_parse_answered(answered))
+    _remember_target(conn, view)
+    return view
 
 
 @dataclass(frozen=True)
@@ -233,34 +256,104 @@ def load_trial(conn: Connection, token: str, index: int) -> TrialView:
         raise NotFound("no participant session with this token")
     *fields, choice = row
     view = SessionView(*fields, answered=frozenset())
+    _remember_target(conn, view)
     return TrialView(session=view, trial=view.trial(index), answered_choice=choice)
+
+
+class TrialFields(NamedTuple):
+    """The fields of a trial that its ballot row copies (:func:`_ballot_row`)."""
+
+    kind: str
+    block_position: int
+    left: str
+    right: str
+    expected: str | None
+
+
+@dataclass(frozen=True, slots=True)
+class BallotTarget:
+    """What a ballot needs of its session and study that never changes once the session
+    exists: the session's id and trials (fixed at its start), the study's slug and replay
+    limit (part of the design, which publication freezes). Only the study's status can
+    change, and the ballot's statement reads it."""
+
+    session_id: int
+    study_slug: str
+    max_replays: int
+    trials: tuple[TrialFields, ...]
+
+    @classmethod
+    def of(cls, view: SessionView) -> BallotTarget:
+        fields = (
+            TrialFields(t["kind"], t["block_position"], t["left"], t["right"], t["expected"])
+            for t in view.trials
+        )
+        return cls(view.id, view.study_slug, view.max_replays, tuple(fields))
+
+    @property
+    def trial_count(self) -> int:
+        return len(self.trials)
+
+
+# The ballot targets of the sessions this process has served, by token, so that a ballot on
+# PostgreSQL is one round trip (docs/backend.md, "The participant path"): every participant
+# reads its trial before answering it, and that read fills this. Bounded (about 3 kB per
+# 36-trial session), oldest first out; a miss costs one read more. Not used on SQLite, where
+# a deleted session's id can come back.
+_TARGETS: dict[str, BallotTarget] = {}
+_TARGETS_MAX = 4096
+_TARGETS_LOCK = threading.Lock()
+
+
+def _remember_target(conn: Connection, view: SessionView) -> BallotTarget:
+    target = _TARGETS.get(view.token)
+    if target is None and conn.dialect.name == "postgresql":
+        target = BallotTarget.of(view)
+        with _TARGETS_LOCK:
+            while len(_TARGETS) >= _TARGETS_MAX:
+                del _TARGETS[next(iter(_TARGETS))]
+            _TARGETS[view.token] = target
+    return target
+
+
+def _forget_target(token: str) -> None:
+    with _TARGETS_LOCK:
+        _TARGETS.pop(token, None)
 
 
 @dataclass(frozen=True)
 class StoredBallot:
     choice: str
     stored: bool  # False: the same ballot was already stored (a retry)
-    session: SessionView  # as after this ballot (its trial among the answered ones)
+    answered: frozenset[int]  # as after this ballot (its trial among them)
+    trial_count: int
+
+    def next_trial_index(self) -> int | None:
+        return first_unanswered(self.trial_count, self.answered)
 
 
-def _ballot_row(view: SessionView, ballot_in: BallotIn) -> dict:
+def _ballot_row(target: BallotTarget, ballot_in: BallotIn) -> dict:
     """The parameters of a ballot's insert (:data:`queries.BALLOT_COLUMNS` and ``now``),
-    after the checks a ballot must pass: the study open, the trial existing, the plays."""
-    if view.study_status != "open":
-        raise StudyNotOpen(f"study {view.study_slug!r} is closed; ballots are no longer accepted")
-    trial = view.trial(ballot_in.trial_index)
+    after the checks a ballot must pass but the study's status: the trial existing, the
+    plays."""
+    index = ballot_in.trial_index
+    if not 0 <= index < target.trial_count:
+        raise NotFound(
+            f"trial {index} does not exist; this session has trials 0 to {target.trial_count - 1}"
+        )
     if ballot_in.plays < 1:
         raise InvalidInput("the pair must be played at least once before answering (plays >= 1)")
-    if ballot_in.plays > 1 + view.max_replays:
+    if ballot_in.plays > 1 + target.max_replays:
         raise InvalidInput(
             f"plays {ballot_in.plays} is more than this study allows "
-            f"(1 + {view.max_replays} replays)"
+            f"(1 + {target.max_replays} replays)"
         )
+    trial = target.trials[index]
     drift = ballot_in.drift
     now = utcnow()
     return dict(
-        session_id=view.id,
-        trial_index=trial.index,
+        session_id=target.session_id,
+        trial_index=index,
         kind=trial.kind,
         block_position=trial.block_position,
         left_condition=trial.left,
@@ -277,45 +370,74 @@ def _ballot_row(view: SessionView, ballot_in: BallotIn) -> dict:
     )
 
 
+def _refuse_closed(study_status: str, slug: str) -> None:
+    if study_status != "open":
+        raise StudyNotOpen(f"study {slug!r} is closed; ballots are no longer accepted")
+
+
 def store_ballot(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallot:
     """Store a ballot once. Same ballot again: not stored again; other choice: 409.
 
     The ballot row and the session's answered counter change together or not at all. On
-    PostgreSQL that is one statement (:func:`queries.store_ballot_once`) in autocommit: with
-    the joined read before it, two round trips. On SQLite, whose CTEs cannot modify data,
-    the insert and the counter's update share one transaction.
+    PostgreSQL that is one statement (:func:`queries.store_ballot_once`) in autocommit, and
+    with the session's :class:`BallotTarget` known to this process, the ballot's only round
+    trip. On SQLite, whose CTEs cannot modify data, the session is read, then the insert and
+    the counter's update share one transaction.
     """
-    dialect = engine.dialect.name
-    if dialect == "postgresql":
-        with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
-            view = load_view(conn, token)
-            row = _ballot_row(view, ballot_in)
-            if conn.execute(queries.store_ballot_once(), row).first() is None:
-                return _already_stored(conn, view, ballot_in)
-    else:
-        with engine.begin() as conn:
-            view = load_view(conn, token)
-            row = _ballot_row(view, ballot_in)
-            if conn.execute(queries.insert_ballot(dialect), row).first() is None:
-                return _already_stored(conn, view, ballot_in)
-            conn.execute(queries.count_answer(), {"session_id": view.id, "now": row["now"]})
-    return StoredBallot(ballot_in.choice, True, _with_answer(view, ballot_in.trial_index))
-
-
-def _with_answer(view: SessionView, index: int) -> SessionView:
-    return replace(view, answered=view.answered | {index})
-
-
-def _already_stored(conn: Connection, view: SessionView, ballot_in: BallotIn) -> StoredBallot:
-    existing = conn.scalar(
-        queries.ballot_choice(), {"session_id": view.id, "index": ballot_in.trial_index}
+    if engine.dialect.name == "postgresql":
+        return _store_ballot_postgresql(engine, token, ballot_in)
+    with engine.begin() as conn:
+        view = load_view(conn, token)
+        _refuse_closed(view.study_status, view.study_slug)
+        row = _ballot_row(BallotTarget.of(view), ballot_in)
+        if conn.execute(queries.insert_ballot("sqlite"), row).first() is None:
+            return _already_stored(conn, view.id, ballot_in, view.answered, view.trial_count, None)
+        conn.execute(queries.count_answer(), {"session_id": view.id, "now": row["now"]})
+    return StoredBallot(
+        ballot_in.choice, True, view.answered | {ballot_in.trial_index}, view.trial_count
     )
-    if existing != ballot_in.choice:
+
+
+def _store_ballot_postgresql(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallot:
+    with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+        target = _TARGETS.get(token) or _remember_target(conn, load_view(conn, token))
+        row = _ballot_row(target, ballot_in)
+        result = conn.execute(queries.store_ballot_once(), row).first()
+        if result is None:  # the session was deleted since this process read it
+            _forget_target(token)
+            raise NotFound("no participant session with this token")
+        study_status, count, answered, stored_choice = result
+        _refuse_closed(study_status, target.study_slug)
+        answered = _parse_answered(answered) | {ballot_in.trial_index}
+        if count is None:
+            return _already_stored(
+                conn, target.session_id, ballot_in, answered, target.trial_count, stored_choice
+            )
+    return StoredBallot(ballot_in.choice, True, answered, target.trial_count)
+
+
+def _already_stored(
+    conn: Connection,
+    session_id: int,
+    ballot_in: BallotIn,
+    answered: frozenset[int],
+    trial_count: int,
+    stored_choice: str | None,
+) -> StoredBallot:
+    """The answer to a ballot whose trial already has one: the same choice is a retry (not
+    stored again), another is a conflict. ``stored_choice`` None: not read yet (on
+    PostgreSQL, the row of a racing copy committed after the statement's snapshot)."""
+    if stored_choice is None:
+        stored_choice = conn.scalar(
+            queries.ballot_choice(),
+            {"session_id": session_id, "index": ballot_in.trial_index},
+        )
+    if stored_choice != ballot_in.choice:
         raise BallotConflict(
-            f"trial {ballot_in.trial_index} already has the answer {existing!r}; an answer "
+            f"trial {ballot_in.trial_index} already has the answer {stored_choice!r}; an answer "
             "cannot be changed"
         )
-    return StoredBallot(existing, False, _with_answer(view, ballot_in.trial_index))
+    return StoredBallot(stored_choice, False, answered, trial_count)
 
 
 def complete_session(engine: Engine, token: str) -> SessionView:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import hashlib
 import threading
 
-from sqlalchemy import func, select
+from sqlalchemy import delete, event, func, select
 
-from backend.sessions.models import Ballot
+from backend.sessions import service
+from backend.sessions.models import Ballot, ParticipantSession
 
 TRIALS = 2 + 2 * (16 + 1)  # practice + blocks x (pairs + attention check)
 
@@ -128,6 +129,60 @@ def test_bad_ballots_are_refused_with_a_message(client, open_study, db):
     assert db.scalar(select(func.count()).select_from(Ballot)) == 0
 
 
+class StatementLog:
+    """The SQL statements an engine runs while the block is open."""
+
+    def __init__(self, engine) -> None:
+        self.engine, self.statements = engine, []
+
+    def _log(self, conn, cursor, statement, *args) -> None:
+        self.statements.append(statement.split()[0] if statement.strip() else statement)
+
+    def __enter__(self) -> list[str]:
+        event.listen(self.engine, "before_cursor_execute", self._log)
+        return self.statements
+
+    def __exit__(self, *exc) -> None:
+        event.remove(self.engine, "before_cursor_execute", self._log)
+
+
+def test_a_ballot_is_one_statement_on_postgresql_once_its_session_was_read(
+    client, open_study, app, db
+):
+    token = start(client, open_study).json()["token"]
+    assert client.get(f"/api/sessions/{token}/trials/0").status_code == 200
+    url = f"/api/sessions/{token}/ballots"
+    engine = app.state.engine
+    postgresql = engine.dialect.name == "postgresql"
+    with StatementLog(engine) as statements:
+        assert client.post(url, json=ballot(0)).status_code == 201
+    # PostgreSQL: one WITH ... statement (read, insert, count); SQLite: read, insert, count
+    assert statements == (["WITH"] if postgresql else ["SELECT", "INSERT", "UPDATE"])
+    # a process that has not read this session yet (another API process) reads it first
+    service._TARGETS.clear()
+    with StatementLog(engine) as statements:
+        assert client.post(url, json=ballot(1, "right")).status_code == 201
+    assert statements == (["SELECT", "WITH"] if postgresql else ["SELECT", "INSERT", "UPDATE"])
+    retry = client.post(url, json=ballot(1, "right"))
+    assert (retry.status_code, retry.json()["stored"], retry.json()["answered"]) == (200, False, 2)
+    conflict = client.post(url, json=ballot(1, "left"))
+    assert conflict.status_code == 409 and "already has the answer 'right'" in conflict.text
+    stored = db.execute(select(Ballot.trial_index, Ballot.choice).order_by(Ballot.trial_index))
+    assert stored.all() == [(0, "left"), (1, "right")]
+    assert db.scalar(select(ParticipantSession.answered)) == 2
+
+
+def test_a_ballot_for_a_session_deleted_since_it_was_read_is_a_404(client, open_study, db):
+    token = start(client, open_study).json()["token"]
+    assert client.get(f"/api/sessions/{token}/trials/0").status_code == 200
+    db.execute(delete(ParticipantSession))
+    db.commit()
+    gone = client.post(f"/api/sessions/{token}/ballots", json=ballot(0))
+    assert gone.status_code == 404 and "no participant session" in gone.json()["detail"]
+    assert db.scalar(select(func.count()).select_from(Ballot)) == 0
+    assert token not in service._TARGETS
+
+
 def test_someone_elses_token_opens_nothing(client, open_study, stimuli):
     mine = start(client, open_study).json()["token"]
     forged = "x" * 43
@@ -243,3 +298,35 @@ def test_participant_target_holds_when_participants_arrive_at_once(
     assert sorted(codes) == [201] * 3 + [409] * 5
     ordinals = db.scalars(select(ParticipantSession.ordinal).order_by(ParticipantSession.ordinal))
     assert list(ordinals) == [1, 2, 3]  # refused starts rolled their number back
+
+
+def test_simultaneous_starts_without_a_target_get_distinct_numbers_and_both_groups(
+    client, open_study, db
+):
+    """Without a target the number is committed on its own (no lock held while the trials
+    are built): 8 starts at once still get the numbers 1-8, once each, and orders built
+    from their own seeds."""
+    from backend.studies.models import Study
+
+    tokens: list[str] = []
+    barrier = threading.Barrier(8)
+
+    def arrive():
+        barrier.wait()
+        response = start(client, open_study)
+        assert response.status_code == 201, response.text
+        tokens.append(response.json()["token"])
+
+    threads = [threading.Thread(target=arrive) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    rows = db.execute(
+        select(ParticipantSession.ordinal, ParticipantSession.group, ParticipantSession.seed)
+    ).all()
+    assert sorted(r.ordinal for r in rows) == list(range(1, 9))
+    assert len({r.seed for r in rows}) == 8
+    assert {r.group for r in rows} == {0, 1}  # two blocks: two counterbalancing groups
+    assert db.scalar(select(Study.session_counter)) == 8
+    assert sorted(tokens) == sorted(db.scalars(select(ParticipantSession.token)))
