@@ -22,6 +22,7 @@ from backend.jobs.router import router as jobs_router
 from backend.media import BlobCache, MediaStore
 from backend.ratelimit import RateLimiter
 from backend.reports_api import router as reports_router
+from backend.routing import OneHopRoute
 from backend.sessions.router import router as sessions_router
 from backend.settings import Settings, get_settings
 from backend.studies.router import router as studies_router
@@ -60,6 +61,7 @@ def create_app(settings: Settings | None = None, *, frontend_dist: Path | None =
         description="Visual prosody studies: captures, stimuli, pairwise studies, "
         "the participant protocol and reports.",
     )
+    app.router.route_class = OneHopRoute  # the app's own routes (and benchmarks' bare one)
     app.state.settings = settings
     app.state.engine = make_engine(settings.resolved_database_url, **_pool_options(settings))
     app.state.sessionmaker = make_sessionmaker(app.state.engine)

@@ -20,12 +20,13 @@ from backend.db import SessionDep
 from backend.errors import Conflict, NotFound
 from backend.reports import build_report, report_to_csv, report_to_html
 from backend.reports.ballots import ballots_from_columns, ballots_to_csv
+from backend.routing import OneHopRoute
 from backend.sessions.models import Ballot, ParticipantSession
 from backend.studies import ordering
 from backend.studies.deps import CurrentStudy
 from backend.studies.models import Study
 
-router = APIRouter(prefix="/api/studies", tags=["reports"])
+router = APIRouter(prefix="/api/studies", tags=["reports"], route_class=OneHopRoute)
 
 CsvTable = Literal[
     "all",

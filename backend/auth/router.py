@@ -26,8 +26,9 @@ from backend.auth.schemas import (
 )
 from backend.db import SessionDep
 from backend.ratelimit import LOGIN, limit
+from backend.routing import OneHopRoute
 
-router = APIRouter(prefix="/api", tags=["auth"])
+router = APIRouter(prefix="/api", tags=["auth"], route_class=OneHopRoute)
 
 
 def _cheap(request: Request) -> bool:

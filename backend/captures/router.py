@@ -32,8 +32,9 @@ from backend.captures.views import capture_detail
 from backend.db import SessionDep
 from backend.jobs import service as jobs
 from backend.jobs.schemas import JobOut
+from backend.routing import OneHopRoute
 
-router = APIRouter(prefix="/api", tags=["captures"])
+router = APIRouter(prefix="/api", tags=["captures"], route_class=OneHopRoute)
 CAPTURE_FORM = {
     "video": FileRule("video", VIDEO_TYPES, ACCEPTED_VIDEO),
     "audio": FileRule("audio", AUDIO_TYPES, ACCEPTED_AUDIO, required=False),

@@ -23,8 +23,11 @@ from backend.captures.uploads import (
 from backend.captures.views import segment_detail, stimulus_out
 from backend.db import SessionDep
 from backend.jobs.schemas import JobOut
+from backend.routing import OneHopRoute
 
-router = APIRouter(tags=["stimuli"])  # under the captures router's /api prefix
+router = APIRouter(
+    tags=["stimuli"], route_class=OneHopRoute
+)  # under the captures router's /api prefix
 FAP_DOC = {
     "requestBody": {
         "required": True,

@@ -10,9 +10,10 @@ from backend.auth.deps import AdminUser, ExperimenterUser
 from backend.db import SessionDep
 from backend.jobs import service
 from backend.jobs.schemas import JobOut
+from backend.routing import OneHopRoute
 from backend.settings import get_settings
 
-router = APIRouter(prefix="/api/jobs", tags=["jobs"])
+router = APIRouter(prefix="/api/jobs", tags=["jobs"], route_class=OneHopRoute)
 Id = Annotated[int, Path(ge=1, le=2**31 - 1)]  # 32-bit ids: larger ones are not found
 
 

@@ -11,6 +11,7 @@ from backend.db import SessionDep
 from backend.errors import NotFound
 from backend.media import MediaStore
 from backend.ratelimit import BALLOTS, SESSIONS, limit
+from backend.routing import OneHopRoute
 from backend.sessions import service
 from backend.sessions.schemas import (
     TOKEN_PATTERN,
@@ -25,7 +26,7 @@ from backend.sessions.schemas import (
     TrialOut,
 )
 
-router = APIRouter(prefix="/api", tags=["participants"])
+router = APIRouter(prefix="/api", tags=["participants"], route_class=OneHopRoute)
 
 MEDIA_TYPES = {
     "fap": "text/plain; charset=utf-8",

@@ -108,6 +108,12 @@ def _increment_counter(study_id: int):
     )
 
 
+def _next_ordinal(engine: Engine, study_id: int) -> int:
+    """The study's next participant number, committed by the statement itself."""
+    with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+        return conn.execute(_increment_counter(study_id)).scalar_one()
+
+
 def start_session(
     *, session: Session, slug: str, external_id: str | None, slot_timeout_s: float
 ) -> tuple[ParticipantSession, Study, bool]:
@@ -126,13 +132,16 @@ def start_session(
     design = _published_design(study)
     target = study.participant_target
     if target is None:
-        # No target to hold: the participant's number is committed at once (its row lock
-        # lasts that transaction only), so a crowd of arrivals does not queue on the study's
-        # row while each builds its trials. Arrivals counted at the same moment see the same
-        # fill; choose_group's round-robin tie-break spreads them. A start that fails after
-        # this leaves a gap in the numbers, which only seed the orders.
-        ordinal = session.execute(_increment_counter(study.id)).scalar_one()
-        session.commit()
+        # No target to hold: the participant's number is taken by one statement in
+        # autocommit, whose row lock PostgreSQL releases before the statement returns; a
+        # crowd of arrivals then does not queue on the study's row while each one's thread
+        # waits for Python's lock to build its trials (holding the lock to the commit put
+        # 500 simultaneous starts 3.3 s in the queue, docs/deploy.md). Arrivals counted at
+        # the same moment see the same fill; choose_group's round-robin tie-break spreads
+        # them. A start that fails after this leaves a gap in the numbers, which only seed
+        # the orders.
+        session.commit()  # the read's connection goes back first: one connection at a time
+        ordinal = _next_ordinal(session.get_bind(), study.id)
         counts = _live_counts(session=session, study=study, slot_timeout_s=slot_timeout_s)
     else:
         # The increment's row lock (the database lock on SQLite) lasts until the commit

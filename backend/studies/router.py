@@ -10,12 +10,13 @@ from sqlalchemy import select
 
 from backend.auth.deps import ExperimenterUser
 from backend.db import SessionDep
+from backend.routing import OneHopRoute
 from backend.sessions.models import ParticipantSession
 from backend.studies import service
 from backend.studies.deps import CurrentStudy
 from backend.studies.schemas import OrderOut, ProgressOut, StudyCreate, StudyOut, StudyUpdate
 
-router = APIRouter(prefix="/api/studies", tags=["studies"])
+router = APIRouter(prefix="/api/studies", tags=["studies"], route_class=OneHopRoute)
 
 
 class ParticipantOut(BaseModel):
