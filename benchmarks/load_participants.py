@@ -52,6 +52,26 @@ class LoadResult:
     statuses: dict[str, dict[int, int]] = field(
         default_factory=lambda: defaultdict(lambda: defaultdict(int))
     )
+    #: when each ballot was sent, in seconds since the run began (parallel to its latency)
+    ballot_sent_s: list[float] = field(default_factory=list)
+    t0: float = field(default_factory=time.perf_counter)
+
+    def ballot_p99_by_window(self, window_s: float = 10.0) -> list[dict]:
+        """The ballots' p99 per ``window_s`` of the run: where in time the tail is."""
+        sent = np.asarray(self.ballot_sent_s)
+        latency = np.asarray(self.latencies.get("POST ballot", [])) * 1000.0
+        windows = []
+        for start in np.arange(0.0, float(sent.max(initial=0.0)) + window_s, window_s):
+            inside = latency[(sent >= start) & (sent < start + window_s)]
+            if inside.size:
+                windows.append(
+                    {
+                        "from_s": float(start),
+                        "n": int(inside.size),
+                        "p99_ms": round(float(np.percentile(inside, 99)), 1),
+                    }
+                )
+        return windows
 
     def summary(self) -> dict:
         endpoints = {}
@@ -74,6 +94,7 @@ class LoadResult:
             "statuses": {k: dict(sorted(v.items())) for k, v in sorted(self.statuses.items())},
             "errors": dict(self.errors),
             "endpoints": endpoints,
+            "ballot_p99_by_10s": self.ballot_p99_by_window(),
         }
 
 
@@ -95,6 +116,8 @@ async def _request(client, result, name, method, url, *, deadline, retry=True, *
             resp = None
         else:
             result.latencies[name].append(time.perf_counter() - t0)
+            if name == "POST ballot":
+                result.ballot_sent_s.append(t0 - result.t0)
             result.statuses[name][resp.status_code] += 1
             if resp.status_code < 500:
                 return resp
@@ -227,9 +250,9 @@ async def run_load(
                         id_prefix=id_prefix,
                     )
 
-        t0 = time.perf_counter()
+        result.t0 = time.perf_counter()
         await asyncio.gather(*(one(i) for i in range(participants)))
-        result.wall_s = time.perf_counter() - t0
+        result.wall_s = time.perf_counter() - result.t0
     finally:
         await client.aclose()
     return result
