@@ -91,7 +91,7 @@ def start_session(
 
 @router.get("/sessions/{token}", response_model=SessionOut)
 def get_session(token: Token, request: Request) -> SessionOut:
-    with request.app.state.engine.connect() as conn:
+    with service.autocommit(request.app.state.engine) as conn:
         view = service.load_view(conn, token)
     return _session_out(view)
 
@@ -107,7 +107,7 @@ def _ref(token: str, stimulus_id: int, frozen: bool) -> StimulusRef:
 def get_trial(
     token: Token, index: Annotated[int, Path(ge=0, le=100_000)], request: Request
 ) -> TrialOut:
-    with request.app.state.engine.connect() as conn:
+    with service.autocommit(request.app.state.engine) as conn:
         found = service.load_trial(conn, token, index)
     view, trial = found.session, found.trial
     block_order = list(dict.fromkeys(t["block_position"] for t in view.trials))
@@ -169,7 +169,7 @@ def get_media(
     process, not per participant); the checksum is the ETag, so a revalidating browser gets
     304. Larger files are streamed from the store.
     """
-    with request.app.state.engine.connect() as conn:
+    with service.autocommit(request.app.state.engine) as conn:
         sha = service.stimulus_media_sha(conn, token, stimulus_id, ext)
     headers = {"Cache-Control": "private, max-age=86400, immutable", "ETag": f'"{sha}"'}
     if request.headers.get("if-none-match") == f'"{sha}"':

@@ -108,9 +108,21 @@ def _increment_counter(study_id: int):
     )
 
 
+def autocommit(engine: Engine) -> Connection:
+    """A connection whose every statement is its own transaction: one round trip each.
+
+    Without it psycopg sends ``BEGIN`` before the first statement and SQLAlchemy a
+    ``ROLLBACK`` when the connection goes back to the pool: three round trips for a single
+    read (py-spy: 7 % of an API process's samples under the 500-participant load were
+    those two). The participant path's reads are single statements, its writes single
+    atomic statements (docs/backend.md, "The participant path").
+    """
+    return engine.connect().execution_options(isolation_level="AUTOCOMMIT")
+
+
 def _next_ordinal(engine: Engine, study_id: int) -> int:
     """The study's next participant number, committed by the statement itself."""
-    with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+    with autocommit(engine) as conn:
         return conn.execute(_increment_counter(study_id)).scalar_one()
 
 
@@ -408,7 +420,7 @@ def store_ballot(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallo
 
 
 def _store_ballot_postgresql(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallot:
-    with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
+    with autocommit(engine) as conn:
         target = _TARGETS.get(token) or _remember_target(conn, load_view(conn, token))
         row = _ballot_row(target, ballot_in)
         result = conn.execute(queries.store_ballot_once(), row).first()
