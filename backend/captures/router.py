@@ -87,7 +87,8 @@ async def upload_capture(
         audio=audio,
         owner_id=user.id,
     )
-    body = capture_detail(session, capture).model_dump(mode="json")
+    detail = await run_in_threadpool(capture_detail, session, capture)  # database reads
+    body = detail.model_dump(mode="json")
     return JSONResponse(body, status_code=201 if created else 200)
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 from python_multipart.exceptions import FormParserError
 from python_multipart.multipart import MultipartParser, parse_options_header
+from starlette.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect, Request
 
 from backend.errors import InvalidInput
@@ -246,10 +247,13 @@ async def receive_form(
     received = 0
     try:
         try:
+            # Parsing writes the parts to their files, and a part's end fsyncs its file: on
+            # the threadpool, never on the event loop, which every other request of this
+            # process waits on (an fsync can take hundreds of ms while a worker writes).
             async for chunk in request.stream():
                 received += len(chunk)
-                parser.write(chunk)
-            parser.finalize()
+                await run_in_threadpool(parser.write, chunk)
+            await run_in_threadpool(parser.finalize)
         except ClientDisconnect:
             raise InvalidInput(
                 f"the upload was cut off after {received} bytes; nothing was stored"

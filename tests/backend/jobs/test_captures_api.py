@@ -421,3 +421,31 @@ def test_a_bad_capture_fails_once_with_the_pipelines_message(api, synthetic_capt
     detail = api.client.get(f"/api/captures/{capture['id']}", headers=api.headers["admin"])
     assert (detail.json()["status"], detail.json()["error"]) == ("failed", job.error)
     assert api.count(CaptureArtifact) == 0
+
+
+@pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
+def test_uploads_write_and_fsync_off_the_event_loop(api, synthetic_capture, monkeypatch):
+    """Every other request of the process waits on the event loop: an upload's file writes
+    and fsyncs (hundreds of ms on a busy disk) must run on the threadpool."""
+    import asyncio
+
+    import backend.media
+
+    calls: list[bool] = []  # per fsync: was an event loop running on the calling thread?
+    real_fsync = backend.media.os.fsync
+
+    def fsync(fd):
+        try:
+            asyncio.get_running_loop()
+            calls.append(True)
+        except RuntimeError:
+            calls.append(False)
+        return real_fsync(fd)
+
+    monkeypatch.setattr(backend.media.os, "fsync", fsync)
+    response = api.client.post(
+        "/api/captures", files=_files(synthetic_capture), headers=api.headers["admin"]
+    )
+    assert response.status_code == 201, response.text
+    # two temporary files finished, two stored files and their directories made durable
+    assert len(calls) >= 2 and not any(calls), calls
