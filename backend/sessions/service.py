@@ -9,6 +9,7 @@ answers "already stored" (same choice) or :class:`BallotConflict` (different cho
 from __future__ import annotations
 
 import secrets
+import sys
 import threading
 from collections import Counter
 from dataclasses import dataclass
@@ -145,13 +146,11 @@ def start_session(
     target = study.participant_target
     if target is None:
         # No target to hold: the participant's number is taken by one statement in
-        # autocommit, whose row lock PostgreSQL releases before the statement returns; a
-        # crowd of arrivals then does not queue on the study's row while each one's thread
-        # waits for Python's lock to build its trials (holding the lock to the commit put
-        # 500 simultaneous starts 3.3 s in the queue, docs/deploy.md). Arrivals counted at
-        # the same moment see the same fill; choose_group's round-robin tie-break spreads
-        # them. A start that fails after this leaves a gap in the numbers, which only seed
-        # the orders.
+        # autocommit, whose row lock is released before the statement returns, not held to
+        # this start's commit across the Python work of building its trials while every
+        # other arrival waits on it. Arrivals counted at the same moment see the same fill;
+        # choose_group's round-robin tie-break spreads them. A start that fails after this
+        # leaves a gap in the numbers, which only seed the orders.
         session.commit()  # the read's connection goes back first: one connection at a time
         ordinal = _next_ordinal(session.get_bind(), study.id)
         counts = _live_counts(session=session, study=study, slot_timeout_s=slot_timeout_s)
@@ -305,8 +304,15 @@ class BallotTarget:
 
     @classmethod
     def of(cls, view: SessionView) -> BallotTarget:
+        intern = sys.intern  # the few condition and kind names, shared by every session
         fields = (
-            TrialFields(t["kind"], t["block_position"], t["left"], t["right"], t["expected"])
+            TrialFields(
+                intern(t["kind"]),
+                t["block_position"],
+                intern(t["left"]),
+                intern(t["right"]),
+                t["expected"],
+            )
             for t in view.trials
         )
         return cls(view.id, view.study_slug, view.max_replays, tuple(fields))
@@ -318,7 +324,7 @@ class BallotTarget:
 
 # The ballot targets of the sessions this process has served, by token, so that a ballot on
 # PostgreSQL is one round trip (docs/backend.md, "The participant path"): every participant
-# reads its trial before answering it, and that read fills this. Bounded (about 3 kB per
+# reads its trial before answering it, and that read fills this. Bounded (3.6 kB per
 # 36-trial session), oldest first out; a miss costs one read more. Not used on SQLite, where
 # a deleted session's id can come back.
 _TARGETS: dict[str, BallotTarget] = {}
