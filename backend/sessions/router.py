@@ -76,15 +76,17 @@ def start_session(
     body: Annotated[SessionStart | None, Body()] = None,
 ) -> SessionOut:
     limit(request, SESSIONS)
-    ps, _study, resumed = service.start_session(
+    ps, study, resumed = service.start_session(
         session=session,
         slug=slug,
         external_id=body.external_id if body else None,
         slot_timeout_s=request.app.state.settings.session_slot_timeout_s,
     )
-    if resumed:
+    if resumed:  # its answers so far are read
         response.status_code = 200
-    view = service.load_view(session.connection(), ps.token)
+        view = service.load_view(session.connection(), ps.token)
+    else:
+        view = service.new_session_view(session, ps, study)
     session.close()  # give the connection back on this thread (see backend/db.py)
     return _session_out(view, resumed=resumed)
 

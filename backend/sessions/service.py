@@ -258,7 +258,31 @@ def load_view(conn: Connection, token: str) -> SessionView:
         raise NotFound("no participant session with this token")
     *fields, answered = row
     view = SessionView(*fields, answered=_parse_answered(answered))
-    _remember_target(conn, view)
+    _remember_target(conn.dialect.name, view)
+    return view
+
+
+def new_session_view(session: Session, ps: ParticipantSession, study: Study) -> SessionView:
+    """The view of a session :func:`start_session` has just created (no answers yet),
+    from the rows in hand rather than read back."""
+    view = SessionView(
+        ps.id,
+        ps.token,
+        ps.trials,
+        ps.trial_count,
+        ps.status,
+        ps.completion_code,
+        study.id,
+        study.slug,
+        study.title,
+        study.question,
+        study.status,
+        study.max_replays,
+        study.redirect_url,
+        study.completion_code,
+        answered=frozenset(),
+    )
+    _remember_target(session.get_bind().dialect.name, view)
     return view
 
 
@@ -276,7 +300,7 @@ def load_trial(conn: Connection, token: str, index: int) -> TrialView:
         raise NotFound("no participant session with this token")
     *fields, choice = row
     view = SessionView(*fields, answered=frozenset())
-    _remember_target(conn, view)
+    _remember_target(conn.dialect.name, view)
     return TrialView(session=view, trial=view.trial(index), answered_choice=choice)
 
 
@@ -332,9 +356,9 @@ _TARGETS_MAX = 4096
 _TARGETS_LOCK = threading.Lock()
 
 
-def _remember_target(conn: Connection, view: SessionView) -> BallotTarget:
+def _remember_target(dialect: str, view: SessionView) -> BallotTarget:
     target = _TARGETS.get(view.token)
-    if target is None and conn.dialect.name == "postgresql":
+    if target is None and dialect == "postgresql":
         target = BallotTarget.of(view)
         with _TARGETS_LOCK:
             while len(_TARGETS) >= _TARGETS_MAX:
@@ -427,7 +451,7 @@ def store_ballot(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallo
 
 def _store_ballot_postgresql(engine: Engine, token: str, ballot_in: BallotIn) -> StoredBallot:
     with autocommit(engine) as conn:
-        target = _TARGETS.get(token) or _remember_target(conn, load_view(conn, token))
+        target = _TARGETS.get(token) or _remember_target(conn.dialect.name, load_view(conn, token))
         row = _ballot_row(target, ballot_in)
         result = conn.execute(queries.store_ballot_once(), row).first()
         if result is None:  # the session was deleted since this process read it
