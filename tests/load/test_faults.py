@@ -108,13 +108,20 @@ def test_postgres_restart_while_voting_gives_503_then_recovers_with_nothing_lost
                 concurrency=20,
                 time_limit_s=50,
                 seed=2,
-                think_s=0.05,
+                think_s=0.25,  # 720 ballots take ~10 s: the outage falls mid-study
             )
         )
 
     voters = threading.Thread(target=vote)
     voters.start()
-    time.sleep(3.0)  # participants are mid-study
+    # participants are mid-study: some ballots stored, most to come (waiting on progress,
+    # not on a fixed time, which a faster server outran)
+    _wait(
+        lambda: len(stored_ballots(dep.database_url, dep.study.study_id)) >= 60,
+        timeout_s=30,
+        what="the first 60 ballots",
+        interval_s=0.1,
+    )
     dep.pg.stop(mode="fast")  # terminates every connection of both API processes
     try:
         t0 = time.perf_counter()
