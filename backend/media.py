@@ -276,8 +276,13 @@ class MediaStore:
         return removed
 
     def leftover_temp_files(self) -> list[Path]:
-        """Temporary files still present (tests assert there are none after a failure)."""
-        return sorted(self.tmp_dir.rglob("*")) if self.tmp_dir.exists() else []
+        """Temporary files and directories still present (tests assert there are none after
+        a failure). Safe while a writer removes its own: ``os.walk`` skips a directory that
+        vanishes under it, where ``Path.rglob`` raised FileNotFoundError."""
+        found = []
+        for parent, dirs, files in os.walk(self.tmp_dir):
+            found += [Path(parent, name) for name in dirs + files]
+        return sorted(found)
 
     def stored_files(self) -> list[Path]:
         """Every published file (tests count them)."""
