@@ -4,9 +4,9 @@ FastAPI runs a synchronous (``def``) endpoint on the threadpool, then validates 
 value against the ``response_model`` on the threadpool *again* (``serialize_response``
 with ``is_coroutine=False``). The second hop waits in the threadpool's queue (40 threads,
 first come first served) behind every request that arrived while the endpoint ran: when
-500 participants start a session at once, each one's answer, computed within the first
-second, waited for the whole crowd's endpoints to run first, and all 500 answers left the
-server together 2.5-3.3 s after the first request (docs/deploy.md, "Measured").
+500 participants started a session at once, each one's answer waited for the whole crowd's
+endpoints to run first, and no answer left the server before 2.4 s, all of them within the
+next 0.5 s (docs/deploy.md, "Measured").
 
 :class:`OneHopRoute` hands FastAPI an ``async`` endpoint that runs the synchronous one on
 the threadpool itself; FastAPI then validates the answer on the event loop at once. The
