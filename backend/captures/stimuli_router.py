@@ -25,9 +25,8 @@ from backend.db import SessionDep
 from backend.jobs.schemas import JobOut
 from backend.routing import OneHopRoute
 
-router = APIRouter(
-    tags=["stimuli"], route_class=OneHopRoute
-)  # under the captures router's /api prefix
+# under the captures router's /api prefix
+router = APIRouter(tags=["stimuli"], route_class=OneHopRoute)
 FAP_DOC = {
     "requestBody": {
         "required": True,

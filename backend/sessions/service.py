@@ -230,11 +230,16 @@ class SessionView:
         return first_unanswered(self.trial_count, self.answered)
 
     def trial(self, index: int) -> ordering.Trial:
-        if not 0 <= index < self.trial_count:
-            raise NotFound(
-                f"trial {index} does not exist; this session has trials 0 to {self.trial_count - 1}"
-            )
+        _check_trial_index(index, self.trial_count)
         return ordering.Trial.from_json(self.trials[index])
+
+
+def _check_trial_index(index: int, trial_count: int) -> None:
+    """:class:`NotFound` unless the session has trial ``index``."""
+    if not 0 <= index < trial_count:
+        raise NotFound(
+            f"trial {index} does not exist; this session has trials 0 to {trial_count - 1}"
+        )
 
 
 def first_unanswered(trial_count: int, answered: frozenset[int]) -> int | None:
@@ -388,10 +393,7 @@ def _ballot_row(target: BallotTarget, ballot_in: BallotIn) -> dict:
     after the checks a ballot must pass but the study's status: the trial existing, the
     plays."""
     index = ballot_in.trial_index
-    if not 0 <= index < target.trial_count:
-        raise NotFound(
-            f"trial {index} does not exist; this session has trials 0 to {target.trial_count - 1}"
-        )
+    _check_trial_index(index, target.trial_count)
     if ballot_in.plays < 1:
         raise InvalidInput("the pair must be played at least once before answering (plays >= 1)")
     if ballot_in.plays > 1 + target.max_replays:

@@ -50,3 +50,19 @@ def test_the_apps_own_and_experimenter_routes_are_one_hop_too(exp_client, open_s
     assert listed.status_code == 200 and [s["slug"] for s in listed.json()] == [open_study["slug"]]
     # (its dependencies, the database session and the user, hop on their own as before)
     assert hops == {"fastapi": 0, "one_hop": 2}
+
+
+def _api_routes(routes):
+    """Every APIRoute of the app, through the routers it includes."""
+    for route in routes:
+        included = getattr(route, "original_router", None)
+        if included is not None:
+            yield from _api_routes(included.routes)
+        elif isinstance(route, fastapi.routing.APIRoute):
+            yield route
+
+
+def test_every_route_of_the_app_is_a_one_hop_route(app):
+    routes = list(_api_routes(app.routes))
+    assert len(routes) > 40  # the whole API, not only the app's own three routes
+    assert [r.path for r in routes if not isinstance(r, backend.routing.OneHopRoute)] == []
